@@ -1,0 +1,3 @@
+from rlpd_cli.cli import main
+
+main()

@@ -1,0 +1,177 @@
+"""The run-directory contract between train, launch and report. Read and written only through here.
+
+    <out>/<suite>/<task>/<variant>/seed_<k>-<run_id>/
+        run.json      the resolved RunSpec (written before the run starts)
+        status.json   state, step, timings, error tail, host (rewritten atomically)
+        eval.csv      EVAL_COLUMNS, one row per evaluation, appended and flushed
+        train.csv     TRAIN_COLUMNS, one row per log interval, appended and flushed
+        checkpoint/   latest agent, optimizer, buffer and RNG state (for resume)
+        worker.log    the worker's stdout/stderr
+
+The directory name carries the run id (a hash of the resolved config and seed), so a changed config is a
+new directory and a finished one is never overwritten.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import socket
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from rlpd_cli.specs import RunSpec
+
+RUN_JSON = "run.json"
+STATUS_JSON = "status.json"
+EVAL_CSV = "eval.csv"
+TRAIN_CSV = "train.csv"
+CHECKPOINT_DIR = "checkpoint"
+WORKER_LOG = "worker.log"
+
+State = Literal["queued", "running", "done", "failed", "diverged", "interrupted"]
+STATES: tuple[str, ...] = ("queued", "running", "done", "failed", "diverged", "interrupted")
+FINISHED: tuple[str, ...] = ("done",)
+
+EVAL_COLUMNS = ["step", "episode_return", "normalized_score", "success_rate", "episode_length",
+                "wall_time_s", "env_steps_per_s"]
+TRAIN_COLUMNS = ["step", "critic_loss", "actor_loss", "temperature", "q_mean", "q_max", "entropy",
+                 "steps_per_s", "wall_time_s", "peak_rss_mb"]
+
+
+def run_dir_for(out: Path, spec: RunSpec) -> Path:
+    return Path(out) / spec.suite / spec.task.name / spec.variant / f"seed_{spec.seed}-{spec.run_id}"
+
+
+@dataclass(frozen=True)
+class RunDir:
+    path: Path
+
+    # -- run.json --------------------------------------------------------------------------------------
+    def write_spec(self, spec: RunSpec) -> None:
+        self.path.mkdir(parents=True, exist_ok=True)
+        _atomic_write(self.path / RUN_JSON, json.dumps(
+            {"run_id": spec.run_id, **spec.model_dump(mode="json")}, indent=2))
+
+    def read_spec(self) -> RunSpec:
+        data = json.loads((self.path / RUN_JSON).read_text())
+        data.pop("run_id", None)
+        return RunSpec(**data)
+
+    def read_spec_dict(self) -> dict[str, Any]:
+        return json.loads((self.path / RUN_JSON).read_text())
+
+    # -- status.json -----------------------------------------------------------------------------------
+    def read_status(self) -> dict[str, Any]:
+        try:
+            return json.loads((self.path / STATUS_JSON).read_text())
+        except (FileNotFoundError, json.JSONDecodeError):
+            return {"state": "queued", "step": 0}
+
+    @property
+    def state(self) -> str:
+        return self.read_status().get("state", "queued")
+
+    def is_done(self) -> bool:
+        return self.state in FINISHED
+
+    def update_status(self, **fields: Any) -> dict[str, Any]:
+        """Merge fields into status.json (atomic rename, so readers never see half a file)."""
+        status = self.read_status()
+        status.update({k: _jsonable(v) for k, v in fields.items()})
+        status["updated_at"] = time.time()
+        status.setdefault("host", socket.gethostname())
+        self.path.mkdir(parents=True, exist_ok=True)
+        _atomic_write(self.path / STATUS_JSON, json.dumps(status, indent=2))
+        return status
+
+    # -- CSV logs --------------------------------------------------------------------------------------
+    def eval_log(self) -> CsvLog:
+        return CsvLog(self.path / EVAL_CSV, EVAL_COLUMNS)
+
+    def train_log(self) -> CsvLog:
+        return CsvLog(self.path / TRAIN_CSV, TRAIN_COLUMNS)
+
+    @property
+    def checkpoint_dir(self) -> Path:
+        return self.path / CHECKPOINT_DIR
+
+    @property
+    def worker_log(self) -> Path:
+        return self.path / WORKER_LOG
+
+
+class CsvLog:
+    """Append-only CSV: a header once, rows flushed as they come, so a crash loses at most one row."""
+
+    def __init__(self, path: Path, columns: list[str]):
+        self.path = Path(path)
+        self.columns = columns
+
+    def append(self, row: dict[str, Any]) -> None:
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        with self.path.open("a", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=self.columns, extrasaction="ignore")
+            if new:
+                writer.writeheader()
+            writer.writerow({k: _csv_value(row.get(k)) for k in self.columns})
+            f.flush()
+
+    def truncate_after(self, step: int) -> None:
+        """On resume, drop rows logged after the checkpoint's step (they will be produced again)."""
+        if not self.path.exists():
+            return
+        with self.path.open(newline="") as f:
+            rows = list(csv.DictReader(f))
+        keep = [r for r in rows if _int(r.get("step")) is not None and _int(r.get("step")) <= step]
+        tmp = self.path.with_suffix(".tmp")
+        with tmp.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=self.columns, extrasaction="ignore")
+            writer.writeheader()
+            writer.writerows(keep)
+        os.replace(tmp, self.path)
+
+
+def find_run_dirs(root: Path) -> Iterator[RunDir]:
+    """Every directory under root holding a run.json, in sorted order (report, status)."""
+    root = Path(root)
+    for spec in sorted(root.rglob(RUN_JSON)):
+        if CHECKPOINT_DIR in spec.parts:
+            continue
+        yield RunDir(spec.parent)
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _csv_value(v: Any) -> Any:
+    if v is None:
+        return ""
+    if isinstance(v, float) and not math.isfinite(v):
+        return repr(v)
+    if hasattr(v, "item"):
+        return v.item()
+    return v
+
+
+def _jsonable(v: Any) -> Any:
+    if hasattr(v, "item"):
+        v = v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def _int(v: Any) -> int | None:
+    try:
+        return int(float(v))
+    except (TypeError, ValueError):
+        return None

@@ -1,0 +1,447 @@
+"""Suite specs: the pydantic models read from YAML, and the paper's defaults.
+
+The paper's Table 1 (RLPD hyperparameters) and Table 2 (per-domain switches) live here and nowhere else.
+An agent config is resolved in layers, later layers winning:
+
+    Table 1 defaults < domain preset (Table 2) < suite `agent:` < task `agent:` < algo preset < variant < --set
+
+Algo presets (`algo: sacfd`, ...) come after the suite's base agent on purpose: a variant that says
+`{algo: sacfd}` means "make this SACfD", while the fields an algo does not touch (widths, learning rates)
+still come from the suite.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import json
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from rlpd_cli.errors import SuiteError
+
+# ---------------------------------------------------------------------------------------------------------
+# The paper's defaults
+# ---------------------------------------------------------------------------------------------------------
+
+# Table 2: CDQ (num_min_qs 2 vs 1), entropy in the backup, 2 vs 3 layer MLPs.
+DOMAIN_PRESETS: dict[str, dict[str, Any]] = {
+    "locomotion": {"num_min_qs": 2, "backup_entropy": True, "num_layers": 2},
+    "antmaze": {"num_min_qs": 1, "backup_entropy": False, "num_layers": 3},
+    "adroit": {"num_min_qs": 2, "backup_entropy": False, "num_layers": 3},
+    "dmc_pixels": {"num_min_qs": 1, "backup_entropy": False, "num_layers": 2},
+}
+
+# Methods the paper compares, as nothing but named configs (Sec. 5, Figs. 1, 3, 10-11).
+ALGO_PRESETS: dict[str, dict[str, Any]] = {
+    "rlpd": {},
+    # SAC from demonstrations: offline data copied into the replay buffer, uniform sampling.
+    "sacfd": {"buffer": "initialize", "ensemble_size": 2, "num_min_qs": 2, "critic_layer_norm": False, "utd": 1},
+    # SAC + symmetric sampling, without and with LayerNorm (paper Fig. 3).
+    "sac_offline": {"buffer": "symmetric", "offline_ratio": 0.5, "ensemble_size": 2, "num_min_qs": 2,
+                    "critic_layer_norm": False, "utd": 1},
+    "sac_ln_offline": {"buffer": "symmetric", "offline_ratio": 0.5, "ensemble_size": 2, "num_min_qs": 2,
+                       "critic_layer_norm": True, "utd": 1},
+    # RLPD's architecture with no offline data.
+    "online": {"buffer": "symmetric", "offline_ratio": 0.0},
+    # Plain online SAC (Haarnoja et al.): the sanity baseline.
+    "sac": {"buffer": "symmetric", "offline_ratio": 0.0, "ensemble_size": 2, "num_min_qs": 2,
+            "critic_layer_norm": False, "utd": 1, "backup_entropy": True},
+}
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class AgentConfig(_Model):
+    """Every hyperparameter of the learner. Defaults are the paper's Table 1."""
+
+    algo: Literal["rlpd", "sacfd", "sac_offline", "sac_ln_offline", "online", "sac"] = Field(
+        "rlpd", description="Named method preset applied on top of the suite's agent (see ALGO_PRESETS).")
+    preset: Literal["locomotion", "antmaze", "adroit", "dmc_pixels"] | None = Field(
+        None, description="Per-domain switches of the paper's Table 2 (CDQ, entropy backup, depth).")
+
+    # Design choice 3: a large ensemble with a high update-to-data ratio.
+    ensemble_size: int = Field(10, ge=1, le=100, description="Number of critics E in the ensemble.")
+    num_min_qs: int = Field(2, ge=1, le=100, description=(
+        "Z: size of the random critic subset whose minimum forms the target (2 = clipped double Q)."))
+    utd: int = Field(20, ge=1, le=1000, description="Critic gradient steps per environment step (G).")
+    # Design choice 2: LayerNorm in the critic.
+    critic_layer_norm: bool = Field(True, description="Dense -> LayerNorm -> ReLU in every critic hidden layer.")
+    critic_dropout: float = Field(0.0, ge=0.0, lt=1.0, description=(
+        "DroQ-style dropout rate in the critic (paper Fig. 9); 0 disables it."))
+    critic_weight_decay: float = Field(0.0, ge=0.0, le=1.0, description=(
+        "AdamW weight decay on critic kernels, biases and norms excluded (paper Fig. 9 uses 0.01)."))
+    backup_entropy: bool = Field(True, description="Add -gamma * alpha * log pi(a'|s') to the TD target.")
+    num_layers: int = Field(2, ge=1, le=8, description="Hidden layers in actor and critic MLPs (paper: 2 or 3).")
+    hidden_dim: int = Field(256, ge=1, le=4096, description="Units per hidden layer.")
+
+    # Design choice 1: symmetric sampling.
+    buffer: Literal["symmetric", "initialize"] = Field("symmetric", description=(
+        "'symmetric': separate online and offline buffers mixed by offline_ratio in every batch; "
+        "'initialize': offline data copied into the replay buffer and sampled uniformly (SACfD)."))
+    offline_ratio: float = Field(0.5, ge=0.0, le=1.0, description=(
+        "Fraction of every batch drawn from offline data: exactly round(ratio * batch_size) rows."))
+    batch_size: int = Field(256, ge=2, le=65536, description="Total batch size N (Table 1: 128 online + 128 offline).")
+
+    discount: float = Field(0.99, gt=0.0, le=1.0, description="Discount gamma.")
+    tau: float = Field(0.005, gt=0.0, le=1.0, description="Polyak (EMA) rate of the target critics, rho.")
+    actor_lr: float = Field(3e-4, gt=0.0, le=1.0, description="Adam learning rate of the actor.")
+    critic_lr: float = Field(3e-4, gt=0.0, le=1.0, description="Adam learning rate of the critics.")
+    temp_lr: float = Field(3e-4, gt=0.0, le=1.0, description="Adam learning rate of the temperature.")
+    init_temperature: float = Field(1.0, gt=0.0, le=100.0, description="Initial entropy temperature alpha.")
+    target_entropy: float | None = Field(None, description="Target entropy; None means -dim(A)/2 (Table 1).")
+
+    @model_validator(mode="after")
+    def _check(self) -> AgentConfig:
+        if self.num_min_qs > self.ensemble_size:
+            raise ValueError(f"num_min_qs ({self.num_min_qs}) must be <= ensemble_size ({self.ensemble_size})")
+        if self.critic_dropout > 0 and not self.critic_layer_norm:
+            # DroQ pairs dropout with LayerNorm; without it the combination is not the paper's Fig. 9 arm.
+            raise ValueError("critic_dropout needs critic_layer_norm: true (DroQ uses dropout with LayerNorm)")
+        return self
+
+    @property
+    def offline_batch_size(self) -> int:
+        """Offline rows per batch under symmetric sampling (0 when the buffer is initialized)."""
+        if self.buffer == "initialize":
+            return 0
+        return int(round(self.offline_ratio * self.batch_size))
+
+    @property
+    def uses_offline_data(self) -> bool:
+        return self.buffer == "initialize" or self.offline_ratio > 0
+
+
+def resolve_agent(base: list[dict[str, Any]], variant: dict[str, Any] | None = None,
+                  overrides: dict[str, Any] | None = None) -> AgentConfig:
+    """Merge raw agent dicts into one AgentConfig with presets expanded.
+
+    `base` is the suite's and the task's `agent:` (in that order), `variant` the variant's fields, and
+    `overrides` what `--set agent.X=...` gave, which wins over everything. Raises pydantic's
+    ValidationError; callers map it to a file and line.
+    """
+    merged: dict[str, Any] = {}
+    for layer in [*base, variant or {}, overrides or {}]:
+        merged.update(layer or {})
+    preset, algo = merged.get("preset"), merged.get("algo", "rlpd")
+    # Unknown preset/algo names fall through to pydantic, which lists the allowed values.
+    domain = DOMAIN_PRESETS.get(preset, {}) if isinstance(preset, str) else {}
+    algo_fields = ALGO_PRESETS.get(algo, {}) if isinstance(algo, str) else {}
+    resolved: dict[str, Any] = dict(domain)
+    for layer in base:
+        resolved.update(layer or {})
+    resolved.update(algo_fields)
+    resolved.update(variant or {})
+    resolved.update(overrides or {})
+    return AgentConfig(**resolved)
+
+
+class Budget(_Model):
+    """How long a run trains and how often it evaluates."""
+
+    steps: int = Field(300_000, ge=1, le=100_000_000, description="Environment steps of online interaction.")
+    start_training: int = Field(5_000, ge=0, description=(
+        "Env steps with uniform random actions before the first update (online buffer warm-up)."))
+    eval_every: int = Field(5_000, ge=1, description="Env steps between evaluations (also at step 0 and the end).")
+    eval_episodes: int = Field(100, ge=1, le=10_000, description="Episodes per evaluation (paper: 100).")
+    log_every: int = Field(1_000, ge=1, description="Env steps between rows of train.csv.")
+    checkpoint_every: int = Field(50_000, ge=1, description="Env steps between checkpoints (for resume).")
+
+
+class TaskEntry(_Model):
+    """A task in a suite: a registered name, or your own env + dataset."""
+
+    name: str = Field(description="Registered task name (see `rlpd tasks`) or a label for your own task.")
+    env: str | None = Field(None, description="Gymnasium env id for your own task (registered tasks know theirs).")
+    env_kwargs: dict[str, Any] = Field(default_factory=dict, description="Extra kwargs for gymnasium.make.")
+    dataset: str | None = Field(None, description="Minari dataset id, or a path to a Minari dataset / D4RL HDF5.")
+    ref_min_score: float | None = Field(None, description="Return that normalizes to 0 (your own task).")
+    ref_max_score: float | None = Field(None, description="Return that normalizes to 100 (your own task).")
+    reward_scale: float = Field(1.0, description="Training reward r' = reward_scale * r + reward_bias.")
+    reward_bias: float = Field(0.0, description="See reward_scale. Never applied to evaluation returns.")
+    agent: dict[str, Any] = Field(default_factory=dict, description="Agent overrides for this task only.")
+    budget: dict[str, Any] = Field(default_factory=dict, description="Budget overrides for this task only.")
+
+    @property
+    def is_custom(self) -> bool:
+        return self.env is not None
+
+
+class LauncherConfig(_Model):
+    """Where runs execute. CLI flags override these."""
+
+    backend: Literal["local", "ray", "slurm"] = Field("local", description="local subprocesses, Ray, or Slurm.")
+    workers: int | None = Field(None, ge=1, le=4096, description="Concurrent runs; default = CPU count (local).")
+    ray_address: str | None = Field(None, description="Ray cluster address; None starts/joins a local one.")
+    slurm: dict[str, Any] = Field(default_factory=dict, description=(
+        "submitit executor parameters, e.g. {partition: gpu, timeout_min: 600, gpus_per_node: 1}."))
+
+
+class Overrides(_Model):
+    """Fields that win over everything else (what `--set` writes)."""
+
+    agent: dict[str, Any] = Field(default_factory=dict)
+    budget: dict[str, Any] = Field(default_factory=dict)
+
+
+class Suite(_Model):
+    """A suite: tasks x seeds x variants, with one base agent and budget."""
+
+    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$", description="Suite name; results land in OUT/<name>/.")
+    description: str = ""
+    seeds: int | list[int] = Field(3, description="A count (seeds 0..N-1) or an explicit list of seeds.")
+    budget: Budget = Field(default_factory=Budget)
+    agent: dict[str, Any] = Field(default_factory=dict, description="Base agent: AgentConfig fields.")
+    tasks: list[TaskEntry] = Field(min_length=1)
+    variants: dict[str, dict[str, Any]] = Field(default_factory=lambda: {"rlpd": {}})
+    launcher: LauncherConfig = Field(default_factory=LauncherConfig)
+    overrides: Overrides = Field(default_factory=lambda: Overrides(), description=(
+        "Agent/budget fields that win over every task and variant; `--set agent.X=V` writes here."))
+
+    @field_validator("tasks", mode="before")
+    @classmethod
+    def _names_to_entries(cls, value: Any) -> Any:
+        if isinstance(value, list):
+            return [{"name": v} if isinstance(v, str) else v for v in value]
+        return value
+
+    @field_validator("seeds")
+    @classmethod
+    def _seeds(cls, value: int | list[int]) -> int | list[int]:
+        if isinstance(value, int) and not 1 <= value <= 10_000:
+            raise ValueError("seeds must be a count between 1 and 10000, or a list of seeds")
+        if isinstance(value, list) and (not value or len(set(value)) != len(value)):
+            raise ValueError("seeds must be a non-empty list without duplicates")
+        return value
+
+    @field_validator("variants")
+    @classmethod
+    def _variants(cls, value: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+        if not value:
+            raise ValueError("variants must name at least one variant (or be left out for the default 'rlpd')")
+        for name in value:
+            if not name or "/" in name or name.startswith("."):
+                raise ValueError(f"variant name {name!r} cannot be used as a directory name")
+        return {k: (v or {}) for k, v in value.items()}
+
+    @property
+    def seed_list(self) -> list[int]:
+        return list(range(self.seeds)) if isinstance(self.seeds, int) else list(self.seeds)
+
+
+class RunSpec(_Model):
+    """One run, fully resolved: everything needed to rerun it. Written as run.json."""
+
+    suite: str
+    task: TaskEntry
+    variant: str
+    seed: int
+    agent: AgentConfig
+    budget: Budget
+    factors: dict[str, str] = Field(default_factory=dict, description="Ablation factor -> level of this run.")
+
+    @property
+    def run_id(self) -> str:
+        """Hash of what determines the result: the resolved task, agent, budget and seed.
+
+        The suite and variant names are labels and are left out; a changed config is a new run.
+        """
+        payload = {
+            "task": self.task.model_dump(mode="json", exclude={"agent", "budget"}),
+            "agent": self.agent.model_dump(mode="json"),
+            "budget": self.budget.model_dump(mode="json"),
+            "seed": self.seed,
+        }
+        blob = json.dumps(payload, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+# ---------------------------------------------------------------------------------------------------------
+# YAML loading with file:line errors
+# ---------------------------------------------------------------------------------------------------------
+
+def load_suite(path: str | Path, overrides: list[str] | None = None) -> Suite:
+    """Read a suite YAML, apply `--set key.path=value` overrides, validate. Errors name file:line."""
+    path = Path(path)
+    if not path.is_file():
+        raise SuiteError(f"{path}: no such suite file", hint="see suites/ for examples, e.g. suites/quickstart.yaml")
+    text = path.read_text()
+    try:
+        raw = yaml.safe_load(text)
+        root = yaml.compose(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f":{mark.line + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise SuiteError(f"{path}{line}: invalid YAML: {problem}") from None
+    if not isinstance(raw, dict):
+        raise SuiteError(f"{path}:1: a suite must be a mapping with at least `name` and `tasks`")
+    set_keys = apply_overrides(raw, overrides or [])
+    try:
+        suite = Suite(**raw)
+    except ValidationError as exc:
+        raise SuiteError(_format_errors(exc, path, root, set_keys, Suite)) from None
+    check_suite(suite, path, root)
+    return suite
+
+
+def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[tuple[str, ...], str]:
+    """Apply `a.b.c=value` (value parsed as YAML) in place. Returns the override text per key path."""
+    applied: dict[tuple[str, ...], str] = {}
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise SuiteError(f"--set {item!r}: expected KEY=VALUE, e.g. --set agent.utd=5")
+        keys = tuple(k for k in key.strip().split("."))
+        if keys[0] in ("agent", "budget") and len(keys) == 2:
+            # Win over task- and variant-level fields too (see Suite.overrides).
+            keys = ("overrides", *keys)
+        try:
+            parsed = yaml.safe_load(value)
+        except yaml.YAMLError:
+            parsed = value
+        node = raw
+        for k in keys[:-1]:
+            child = node.get(k)
+            if child is None:
+                child = node[k] = {}
+            if not isinstance(child, dict):
+                raise SuiteError(f"--set {item!r}: {k!r} is not a mapping in this suite")
+            node = child
+        node[keys[-1]] = parsed
+        applied[keys] = item
+    return applied
+
+
+def check_suite(suite: Suite, path: Path, root: yaml.Node | None) -> None:
+    """Checks that need more than field types: task names exist, every variant resolves."""
+    from rlpd_cli.envs.registry import task_names
+
+    known = task_names()
+    for i, entry in enumerate(suite.tasks):
+        if entry.is_custom:
+            if entry.dataset is None and (suite.agent.get("offline_ratio", 0.5) or 0) > 0:
+                pass  # an online-only custom task is fine; the dataset check happens when the run starts
+            continue
+        if entry.name not in known:
+            close = difflib.get_close_matches(entry.name, known, n=3, cutoff=0.5)
+            hint = (f"did you mean {', '.join(close)}?" if close else "run `rlpd tasks` to list them") + \
+                " (or give `env:` and `dataset:` for your own task)"
+            line = _line_of(root, ("tasks", i))
+            raise SuiteError(f"{path}{line}: tasks[{i}]: unknown task {entry.name!r}", hint=hint)
+    for i, entry in enumerate(suite.tasks):
+        for variant, fields in suite.variants.items():
+            try:
+                resolve_agent([suite.agent, entry.agent], fields, suite.overrides.agent)
+                resolve_budget(suite, entry)
+            except ValidationError as exc:
+                raise SuiteError(_resolve_error(exc, suite, i, variant, path, root), hint=_field_hint(exc)) from None
+
+
+def resolve_budget(suite: Suite, entry: TaskEntry) -> Budget:
+    return Budget(**{**suite.budget.model_dump(), **entry.budget, **suite.overrides.budget})
+
+
+def _resolve_error(exc: ValidationError, suite: Suite, task_index: int, variant: str, path: Path,
+                   root: yaml.Node | None) -> str:
+    """Point an agent/budget error at the layer that set the offending field."""
+    entry = suite.tasks[task_index]
+    lines = []
+    for err in exc.errors():
+        field = str(err["loc"][0]) if err["loc"] else ""
+        if field in suite.overrides.agent or field in suite.overrides.budget:
+            where = f"--set {field}={suite.overrides.agent.get(field, suite.overrides.budget.get(field))}"
+        elif field in suite.variants[variant]:
+            where = f"{path}{_line_of(root, ('variants', variant, field))}"
+        elif field in entry.agent or field in entry.budget:
+            section = "agent" if field in entry.agent else "budget"
+            where = f"{path}{_line_of(root, ('tasks', task_index, section, field))}"
+        elif field in suite.agent:
+            where = f"{path}{_line_of(root, ('agent', field))}"
+        else:
+            where = f"{path}{_line_of(root, ('variants', variant))}"
+        label = f"agent.{field}" if field else "agent"
+        lines.append(f"{where}: {label} (task {entry.name!r}, variant {variant!r}): {_error_text(err)}")
+    return "\n".join(lines)
+
+
+def _format_errors(exc: ValidationError, path: Path, root: yaml.Node | None,
+                   set_keys: dict[tuple[str, ...], str], model: type[BaseModel]) -> str:
+    lines = []
+    for err in exc.errors():
+        loc = tuple(str(p) for p in err["loc"])
+        source = next((txt for keys, txt in set_keys.items() if loc[: len(keys)] == keys), None)
+        where = f"--set {source}" if source else f"{path}{_line_of(root, err['loc'])}"
+        lines.append(f"{where}: {'.'.join(loc) or '(top level)'}: {_error_text(err)}")
+    return "\n".join(lines)
+
+
+def _error_text(err: dict[str, Any]) -> str:
+    loc = err["loc"]
+    if err["type"] == "extra_forbidden" and loc:
+        key = str(loc[-1])
+        choices = _allowed_keys(loc)
+        close = difflib.get_close_matches(key, choices, n=1, cutoff=0.6)
+        suggestion = f"; did you mean {close[0]!r}?" if close else f"; allowed keys: {', '.join(sorted(choices))}"
+        return f"unknown key {key!r}{suggestion}"
+    text = err["msg"]
+    if "input" in err and err["type"] not in ("missing",) and not isinstance(err["input"], dict | list):
+        text += f" (got {err['input']!r})"
+    return text
+
+
+def _allowed_keys(loc: tuple[Any, ...]) -> list[str]:
+    """Field names valid at the parent of `loc`, for a close-match suggestion."""
+    parent = tuple(str(p) for p in loc[:-1] if not isinstance(p, int))
+    table: dict[tuple[str, ...], type[BaseModel]] = {
+        (): Suite, ("budget",): Budget, ("launcher",): LauncherConfig, ("tasks",): TaskEntry,
+    }
+    model = table.get(parent)
+    if model is None:
+        model = AgentConfig
+    return list(model.model_fields)
+
+
+def _field_hint(exc: ValidationError) -> str | None:
+    for err in exc.errors():
+        if err["type"] == "extra_forbidden":
+            close = difflib.get_close_matches(str(err["loc"][-1]), list(AgentConfig.model_fields), n=1)
+            if close:
+                return f"did you mean {close[0]!r}? (see `rlpd config` for every agent field)"
+            return "see `rlpd config` for every agent field"
+    return None
+
+
+def _line_of(root: yaml.Node | None, loc: tuple[Any, ...]) -> str:
+    """':LINE' of the deepest YAML node along `loc` (1-based), or '' when unknown."""
+    node = root
+    found = node
+    for part in loc:
+        if isinstance(node, yaml.MappingNode):
+            match = next((v for k, v in node.value if str(k.value) == str(part)), None)
+            if match is None:
+                # An unknown key: point at the key itself.
+                key = next((k for k, _ in node.value if str(k.value) == str(part)), None)
+                found = key or found
+                break
+            node = found = match
+        elif isinstance(node, yaml.SequenceNode) and isinstance(part, int) and part < len(node.value):
+            node = found = node.value[part]
+        else:
+            break
+    if found is None:
+        return ""
+    return f":{found.start_mark.line + 1}"
+
+
+def agent_field_docs() -> list[tuple[str, str, str]]:
+    """(name, default, description) of every AgentConfig field, for `rlpd config`."""
+    rows = []
+    for name, field in AgentConfig.model_fields.items():
+        rows.append((name, repr(field.default), field.description or ""))
+    return rows
