@@ -1,0 +1,209 @@
+"""The one registry of ablation factors: factor name -> level label -> AgentConfig field overrides.
+
+`rlpd ablate` expands factors into variants with `factor_variants`, `rlpd factors` prints `factor_table`,
+and `rlpd report` reads the levels back from each run.json's `factors` to draw one panel per factor.
+
+Levels only touch the fields that define them, so a level keeps the domain's Table 2 switches unless it
+*is* one of them: `ensemble=2` keeps the preset's Z (num_min_qs 1 on AntMaze, 2 on Locomotion), which is
+always <= 2, rather than silently switching CDQ on. `tests/test_ablations.py` resolves every level of every
+factor against every domain preset and algo preset.
+"""
+
+from __future__ import annotations
+
+import difflib
+import itertools
+from dataclasses import dataclass
+from typing import Any
+
+from pydantic import ValidationError
+
+from rlpd_cli.errors import SuiteError
+from rlpd_cli.specs import ALGO_PRESETS, DOMAIN_PRESETS, resolve_agent
+
+
+@dataclass(frozen=True)
+class Factor:
+    name: str
+    description: str
+    levels: dict[str, dict[str, Any]]
+    default_levels: tuple[str, ...]
+    paper: str
+
+    @property
+    def fields(self) -> frozenset[str]:
+        """Every AgentConfig field some level of this factor sets."""
+        return frozenset(k for overrides in self.levels.values() for k in overrides)
+
+    def level(self, label: str) -> str:
+        """The canonical label for `label` ('1' finds '1.0', 'ON' finds 'on'); SuiteError if none."""
+        if label in self.levels:
+            return label
+        for known in self.levels:
+            if known.lower() == str(label).strip().lower() or _same_number(known, label):
+                return known
+        valid = ", ".join(self.levels)
+        raise SuiteError(f"factor {self.name!r} has no level {label!r}; valid levels: {valid}",
+                         hint=f"e.g. --levels {self.name}={','.join(self.default_levels)}")
+
+
+def _same_number(a: str, b: Any) -> bool:
+    try:
+        return float(a) == float(b)
+    except (TypeError, ValueError):
+        return False
+
+
+# Figure numbers follow the order of the figures in the paper (Ball et al., ICML 2023).
+_FACTORS = [
+    Factor(
+        name="layernorm",
+        description="LayerNorm in every critic hidden layer (design choice 2: bounds Q far from the data).",
+        levels={"on": {"critic_layer_norm": True}, "off": {"critic_layer_norm": False}},
+        default_levels=("on", "off"),
+        paper="Fig. 7 (also Figs. 2, 15, 18-19)",
+    ),
+    Factor(
+        name="cdq",
+        description="Clipped double Q: target is the min over a random subset of Z=2 critics (on) or Z=1 (off).",
+        levels={"on": {"num_min_qs": 2}, "off": {"num_min_qs": 1}},
+        default_levels=("on", "off"),
+        paper="Fig. 8",
+    ),
+    Factor(
+        name="entropy",
+        description="Entropy term -gamma * alpha * log pi(a'|s') in the TD backup.",
+        levels={"on": {"backup_entropy": True}, "off": {"backup_entropy": False}},
+        default_levels=("on", "off"),
+        paper="Fig. 8",
+    ),
+    Factor(
+        name="depth",
+        description="Hidden layers in the actor and critic MLPs.",
+        levels={"2": {"num_layers": 2}, "3": {"num_layers": 3}},
+        default_levels=("2", "3"),
+        paper="Fig. 8 (also Fig. 14)",
+    ),
+    Factor(
+        name="sampling",
+        description="Fraction of every batch drawn from the offline data (symmetric sampling; 0.5 is RLPD).",
+        levels={label: {"buffer": "symmetric", "offline_ratio": float(label)}
+                for label in ("0", "0.25", "0.5", "0.75", "1.0")},
+        default_levels=("0", "0.25", "0.5", "0.75", "1.0"),
+        paper="Fig. 12",
+    ),
+    Factor(
+        # Z is left to the preset (1 or 2, both <= 2), so this factor does not also toggle CDQ.
+        name="ensemble",
+        description="Critic ensemble size E (design choice 3); Z stays the domain's.",
+        levels={"2": {"ensemble_size": 2}, "10": {"ensemble_size": 10}},
+        default_levels=("2", "10"),
+        paper="Fig. 8 (also Fig. 20)",
+    ),
+    Factor(
+        name="utd",
+        description="Critic gradient steps per environment step (G).",
+        levels={str(g): {"utd": g} for g in (1, 5, 10, 20)},
+        default_levels=("1", "5", "10", "20"),
+        paper="Figs. 6, 16",
+    ),
+    Factor(
+        # Sec. "Critic regularization": one regulariser per arm at the same UTD. Ensembling is RLPD's
+        # (REDQ-style E=10); the other arms use the standard 2 critics plus their regulariser. Dropout is
+        # DroQ's recipe (dropout 0.01 *with* LayerNorm, Hiraoka et al. 2022); weight decay 0.01 is the
+        # paper's footnote value (DDPGfD-style L2).
+        name="regularization",
+        description="Critic regulariser at high UTD: ensembling (E=10), DroQ dropout (E=2), or weight decay (E=2).",
+        levels={
+            "ensemble": {"ensemble_size": 10, "critic_dropout": 0.0, "critic_weight_decay": 0.0},
+            "dropout": {"ensemble_size": 2, "critic_dropout": 0.01, "critic_layer_norm": True,
+                        "critic_weight_decay": 0.0},
+            "weight_decay": {"ensemble_size": 2, "critic_dropout": 0.0, "critic_weight_decay": 0.01},
+        },
+        default_levels=("ensemble", "dropout", "weight_decay"),
+        paper="Fig. 9",
+    ),
+    Factor(
+        name="buffer",
+        description="Symmetric sampling (50/50 batches) vs. offline data copied into the replay buffer (SACfD-style).",
+        levels={"symmetric": {"buffer": "symmetric", "offline_ratio": 0.5}, "initialize": {"buffer": "initialize"}},
+        default_levels=("symmetric", "initialize"),
+        paper="Figs. 10-11",
+    ),
+]
+
+FACTORS: dict[str, Factor] = {f.name: f for f in _FACTORS}
+
+
+def get_factor(name: str) -> Factor:
+    try:
+        return FACTORS[name]
+    except KeyError:
+        close = difflib.get_close_matches(str(name), list(FACTORS), n=2, cutoff=0.5)
+        hint = f"did you mean {' or '.join(close)}?" if close else "run `rlpd factors` to list them"
+        raise SuiteError(f"unknown factor {name!r}; factors: {', '.join(FACTORS)}", hint=hint) from None
+
+
+def factor_variants(factors: list[str], levels: dict[str, list[str]] | None = None,
+                    ) -> dict[str, tuple[dict[str, Any], dict[str, str]]]:
+    """The full grid over `factors`: variant name -> (agent overrides, {factor: level}).
+
+    Names join `factor=level` in the order the factors were given ("cdq=on,entropy=off,depth=3"), so
+    they are directory names (no '/'). Raises SuiteError for an unknown factor or level, for two factors
+    that set the same field (their grid would be ambiguous), and for a combination no preset can run.
+    """
+    if not factors:
+        raise SuiteError("no factors given", hint="e.g. `rlpd ablate SUITE --factor layernorm`")
+    levels = levels or {}
+    resolved = [get_factor(n) for n in dict.fromkeys(factors)]
+    for name in levels:
+        if name not in {f.name for f in resolved}:
+            get_factor(name)  # unknown name -> SuiteError with a hint
+            raise SuiteError(f"--levels names factor {name!r}, which is not being ablated",
+                             hint=f"add --factor {name}, or drop it from --levels")
+    for a, b in itertools.combinations(resolved, 2):
+        shared = a.fields & b.fields
+        if shared:
+            raise SuiteError(f"factors {a.name!r} and {b.name!r} both set {', '.join(sorted(shared))}",
+                             hint="ablate them in separate suites")
+    per_factor: list[list[str]] = []
+    for f in resolved:
+        chosen = levels.get(f.name) or list(f.default_levels)
+        per_factor.append(list(dict.fromkeys(f.level(label) for label in chosen)))
+    variants: dict[str, tuple[dict[str, Any], dict[str, str]]] = {}
+    for combo in itertools.product(*per_factor):
+        overrides: dict[str, Any] = {}
+        for f, label in zip(resolved, combo, strict=True):
+            overrides.update(f.levels[label])
+        name = ",".join(f"{f.name}={label}" for f, label in zip(resolved, combo, strict=True))
+        _check_runs_everywhere(name, overrides)
+        variants[name] = (overrides, {f.name: label for f, label in zip(resolved, combo, strict=True)})
+    return variants
+
+
+def _check_runs_everywhere(name: str, overrides: dict[str, Any]) -> None:
+    """A variant must give a valid AgentConfig under every domain preset and algo preset."""
+    bases = [{}] + [{"preset": p} for p in DOMAIN_PRESETS] + [{"algo": a} for a in ALGO_PRESETS]
+    for base in bases:
+        try:
+            resolve_agent([base], overrides)
+        except ValidationError as exc:
+            where = ", ".join(f"{k}={v}" for k, v in base.items()) or "the paper defaults"
+            msg = "; ".join(e["msg"] for e in exc.errors())
+            raise SuiteError(f"variant {name!r} is not a valid agent with {where}: {msg}") from None
+
+
+def factor_table() -> list[dict[str, str]]:
+    """Rows for `rlpd factors`: name, levels, what each level changes, paper figure, description."""
+    rows = []
+    for f in FACTORS.values():
+        changes = "; ".join(
+            f"{label}: " + ", ".join(f"{k}={_fmt(v)}" for k, v in overrides.items())
+            for label, overrides in f.levels.items())
+        rows.append({"name": f.name, "levels": ", ".join(f.levels), "default_levels": ", ".join(f.default_levels),
+                     "changes": changes, "paper": f.paper, "description": f.description})
+    return rows
+
+
+def _fmt(v: Any) -> str:
+    return str(v).lower() if isinstance(v, bool) else str(v)
