@@ -1,0 +1,73 @@
+"""Expand a suite into runs: tasks x variants x seeds, each a fully resolved RunSpec with its run directory."""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rlpd_cli.errors import SuiteError
+from rlpd_cli.results import RunDir, run_dir_for
+from rlpd_cli.specs import RunSpec, Suite, resolve_agent, resolve_budget
+
+# A variant: agent field overrides, plus the ablation factor levels it stands for (empty for plain variants).
+Variant = tuple[dict[str, Any], dict[str, str]]
+
+
+@dataclass(frozen=True)
+class PlannedRun:
+    spec: RunSpec
+    run_dir: RunDir
+
+    @property
+    def state(self) -> str:
+        return self.run_dir.state if (self.run_dir.path / "run.json").exists() else "new"
+
+    @property
+    def done(self) -> bool:
+        return self.state == "done"
+
+    @property
+    def label(self) -> str:
+        return f"{self.spec.task.name}/{self.spec.variant}/seed {self.spec.seed}"
+
+
+def plan_suite(
+    suite: Suite,
+    out: Path,
+    *,
+    seeds: int | None = None,
+    tasks: list[str] | None = None,
+    variants: list[str] | None = None,
+    variant_table: dict[str, Variant] | None = None,
+) -> list[PlannedRun]:
+    """All runs of a suite. `variant_table` replaces the suite's variants (what `rlpd ablate` passes)."""
+    table: dict[str, Variant] = variant_table or {name: (fields, {}) for name, fields in suite.variants.items()}
+    entries = _select(suite.tasks, [t.name for t in suite.tasks], tasks, "task")
+    chosen_variants = _select(list(table), list(table), variants, "variant")
+    seed_list = list(range(seeds)) if seeds is not None else suite.seed_list
+    if seeds is not None and seeds < 1:
+        raise SuiteError(f"--seeds {seeds}: need at least one seed")
+    runs = []
+    for entry in entries:
+        budget = resolve_budget(suite, entry)
+        for name in chosen_variants:
+            fields, factors = table[name]
+            agent = resolve_agent([suite.agent, entry.agent], fields, suite.overrides.agent)
+            for seed in seed_list:
+                spec = RunSpec(suite=suite.name, task=entry, variant=name, seed=seed, agent=agent,
+                               budget=budget, factors=factors)
+                runs.append(PlannedRun(spec, RunDir(run_dir_for(out, spec))))
+    return runs
+
+
+def _select(items: list[Any], names: list[str], wanted: list[str] | None, what: str) -> list[Any]:
+    if not wanted:
+        return items
+    unknown = [w for w in wanted if w not in names]
+    if unknown:
+        close = difflib.get_close_matches(unknown[0], names, n=1)
+        hint = f"did you mean {close[0]!r}?" if close else f"this suite's {what}s: {', '.join(names)}"
+        raise SuiteError(f"--{what}s: unknown {what} {unknown[0]!r} in this suite", hint=hint)
+    return [item for item, name in zip(items, names, strict=True) if name in wanted]

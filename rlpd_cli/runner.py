@@ -1,0 +1,135 @@
+"""What `rlpd run` and `rlpd ablate` do, as library calls: load, plan, check data, launch, summarize."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from rlpd_cli.errors import SuiteError
+from rlpd_cli.launch import LaunchResult, launch, local_backend, ray_backend, slurm_backend
+from rlpd_cli.plan import PlannedRun, Variant, plan_suite
+from rlpd_cli.specs import Suite, load_suite
+
+
+def load(path: Path, overrides: list[str]) -> Suite:
+    return load_suite(path, overrides)
+
+
+def plan(suite: Suite, out: Path, **kw) -> list[PlannedRun]:
+    return plan_suite(suite, Path(out), **kw)
+
+
+def ablation_variants(factors: list[str], levels: list[str]) -> dict[str, Variant]:
+    """--factor a --factor b --levels a=x,y  ->  the grid of variants (one registry: ablations.py)."""
+    from rlpd_cli.ablations import factor_variants
+
+    chosen: dict[str, list[str]] = {}
+    for item in levels:
+        name, sep, values = item.partition("=")
+        if sep:
+            chosen[name.strip()] = [v.strip() for v in values.split(",") if v.strip()]
+        elif len(factors) == 1:
+            chosen[factors[0]] = [v.strip() for v in item.split(",") if v.strip()]
+        else:
+            raise SuiteError(f"--levels {item!r}: with several factors write FACTOR=a,b")
+    return factor_variants(factors, chosen or None)
+
+
+def ensure_datasets(runs: list[PlannedRun], console: Console, download: bool = False) -> None:
+    """Before any worker starts: generate embedded datasets once, fail early and clearly on missing ones."""
+    from rlpd_cli.envs.registry import get_task
+
+    seen: set[str] = set()
+    for run in runs:
+        if not run.spec.agent.uses_offline_data:
+            continue
+        key = run.spec.task.model_dump_json(exclude={"agent", "budget"})
+        if key in seen:
+            continue
+        seen.add(key)
+        task = get_task(run.spec.task)
+        with progress_callback(console, f"dataset for {task.name}") as cb:
+            task.ensure_dataset(progress=cb, download=download)
+
+
+@contextlib.contextmanager
+def progress_callback(console: Console, description: str) -> Iterator[Callable[[int, int], None]]:
+    """A `progress(done, total)` callback drawing one rich bar; silent until first called."""
+    progress = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                        TimeRemainingColumn(), console=console, transient=True)
+    state: dict[str, int] = {}
+
+    def update(done: int, total: int) -> None:
+        if "id" not in state:
+            progress.start()
+            state["id"] = progress.add_task(description, total=total)
+        progress.update(state["id"], completed=done, total=total)
+
+    try:
+        yield update
+    finally:
+        if "id" in state:
+            progress.stop()
+
+
+def execute(suite: Suite, runs: list[PlannedRun], out: Path, *, console: Console, force: bool = False,
+            workers: int | None = None, backend: str | None = None, ray_address: str | None = None,
+            download: bool = False) -> LaunchResult:
+    todo = [r for r in runs if force or not r.done]
+    if todo:
+        ensure_datasets(todo, console, download=download)
+    name = backend or suite.launcher.backend
+    workers = workers or suite.launcher.workers or default_workers(name)
+    if name == "local":
+        chosen = local_backend(workers)
+    elif name == "ray":
+        chosen = ray_backend(workers, ray_address or suite.launcher.ray_address)
+    elif name == "slurm":
+        chosen = slurm_backend(workers, Path(out) / ".submitit", dict(suite.launcher.slurm))
+    else:
+        raise SuiteError(f"--backend {name!r}: expected local, ray or slurm")
+    skipped = len(runs) - len(todo)
+    if skipped:
+        console.print(f"[dim]{skipped} finished run(s) skipped (same config and seed already done; "
+                      f"--force reruns them)[/]")
+    if todo:
+        console.print(f"Running {len(todo)} run(s) of suite [bold]{suite.name}[/] on {name} "
+                      f"with {min(workers, len(todo))} worker(s)")
+    return launch(runs, chosen, force=force, console=console)
+
+
+def default_workers(backend: str) -> int:
+    if backend == "local" and hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+def plan_table(suite: Suite, runs: list[PlannedRun], out: Path) -> Table:
+    table = Table(title=f"Suite {suite.name}: {len(runs)} planned run(s) (dry run: nothing written)")
+    for col in ("task", "variant", "seed", "steps", "run dir", "state"):
+        table.add_column(col, overflow="fold")
+    for run in runs:
+        state = run.state
+        table.add_row(run.spec.task.name, run.spec.variant, str(run.spec.seed), f"{run.spec.budget.steps:,}",
+                      str(run.run_dir.path), "[green]done (skip)[/]" if state == "done" else state)
+    return table
+
+
+def summary_table(result: LaunchResult) -> Table:
+    table = Table(title="Summary")
+    table.add_column("state")
+    table.add_column("runs", justify="right")
+    for state in ("done", "failed", "diverged", "interrupted", "queued", "running"):
+        if result.count(state):
+            table.add_row(state, str(result.count(state)))
+    if result.skipped:
+        table.add_row("skipped (already done)", str(len(result.skipped)))
+    return table
+
+

@@ -1,0 +1,94 @@
+"""One run in one process: `python -m rlpd_cli.worker RUN_DIR [--cpus 0,1]`.
+
+Reads run.json, pins itself to its cores *before* JAX starts (on CPU, affinity is what bounds XLA's
+threads; STACK.md), calls `train.run`, and records the outcome in status.json. No exception escapes
+unrecorded; a SIGKILL cannot be recorded here, so the launcher records it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import signal
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+EXIT_DONE, EXIT_FAILED, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 1, 3, 130
+ERROR_TAIL_LINES = 30
+
+
+def pin_cpus(cpus: list[int] | None) -> None:
+    if cpus and hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, cpus)
+
+
+def configure_xla() -> None:
+    """Flags that must be set before jax is imported."""
+    # Several workers may share one GPU: do not let the first one grab 75 % of its memory.
+    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+
+def run_worker(run_path: Path) -> int:
+    from rlpd_cli import train
+    from rlpd_cli.errors import Diverged, RlpdError
+    from rlpd_cli.results import RunDir
+
+    run_dir = RunDir(run_path)
+    try:
+        spec = run_dir.read_spec()
+    except Exception as exc:  # a broken run.json is a failed run, not a traceback
+        run_dir.update_status(state="failed", error=f"cannot read {run_path / 'run.json'}: {exc}",
+                              finished_at=time.time())
+        return EXIT_FAILED
+    run_dir.update_status(state="running", pid=os.getpid(), error=None, started_at=time.time())
+    try:
+        train.run(spec, run_dir)
+    except Diverged as exc:
+        run_dir.update_status(state="diverged", error=str(exc), diverged_step=exc.step, finished_at=time.time())
+        return EXIT_DIVERGED
+    except KeyboardInterrupt:
+        run_dir.update_status(state="interrupted", error="interrupted; rerun the same command to resume",
+                              finished_at=time.time())
+        return EXIT_INTERRUPTED
+    except RlpdError as exc:
+        run_dir.update_status(state="failed", error=str(exc), finished_at=time.time())
+        return EXIT_FAILED
+    except BaseException:  # noqa: BLE001 - every failure is recorded, whatever it is
+        tail = traceback.format_exc().splitlines()[-ERROR_TAIL_LINES:]
+        run_dir.update_status(state="failed", error="\n".join(tail), finished_at=time.time())
+        return EXIT_FAILED
+    run_dir.update_status(state="done", error=None, finished_at=time.time())
+    return EXIT_DONE
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m rlpd_cli.worker", description=__doc__)
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--cpus", default="", help="comma-separated CPU ids to pin this worker to")
+    args = parser.parse_args(argv)
+    pin_cpus([int(c) for c in args.cpus.split(",") if c.strip()])
+    configure_xla()
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+    run_path = args.run_dir.resolve()
+    # A private temp dir (mazes leave XML files there) and the run dir as cwd (MuJoCo writes MUJOCO_LOG.TXT).
+    tmp = tempfile.mkdtemp(prefix="rlpd-worker-")
+    os.environ["TMPDIR"] = tmp
+    tempfile.tempdir = tmp
+    os.chdir(run_path)
+    try:
+        return run_worker(run_path)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
