@@ -1,0 +1,20 @@
+# The embedded quickstart: PointMaze UMaze with offline data the project generates itself (no download).
+# A scaled-down but RLPD-shaped agent (ensemble of 10, LayerNorm, UTD 10, symmetric sampling) against the
+# same agent without offline data (`online`) and SACfD. About 5 minutes on 2 CPU cores with 2 seeds;
+# `--seeds 5` for the evidence in docs/results.md.
+name: quickstart
+description: PointMaze UMaze from a generated scripted-expert dataset - RLPD vs online vs SACfD
+seeds: 2
+budget: {steps: 4000, start_training: 1000, eval_every: 500, eval_episodes: 10, log_every: 250, checkpoint_every: 1000}
+agent:
+  hidden_dim: 64          # 2 x 64 instead of 2 x 256: CPU-sized (STACK.md)
+  num_layers: 2
+  ensemble_size: 10
+  num_min_qs: 2
+  utd: 10                 # UTD 5 was not enough within 4k steps (STACK.md)
+  init_temperature: 0.1   # alpha from 1.0 decays too slowly for a 4k-step budget (STACK.md)
+tasks: [pointmaze-umaze]
+variants:
+  rlpd: {}
+  online: {algo: online}
+  sacfd: {algo: sacfd}

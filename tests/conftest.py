@@ -1,0 +1,31 @@
+"""Shared fixtures: a private Minari store holding the embedded quickstart dataset, generated once."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def _embedded_store(tmp_path_factory):
+    from rlpd_cli.data.store import generate_dataset
+
+    root = tmp_path_factory.mktemp("minari_store")
+    previous = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(root)
+    try:
+        generate_dataset("pointmaze-umaze")
+    finally:
+        if previous is None:
+            os.environ.pop("MINARI_DATASETS_PATH", None)
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = previous
+    return root
+
+
+@pytest.fixture
+def minari_store(_embedded_store, monkeypatch):
+    """MINARI_DATASETS_PATH (inherited by worker subprocesses) pointing at a store with pointmaze-umaze."""
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(_embedded_store))
+    return _embedded_store

@@ -1,0 +1,182 @@
+"""The runner end to end, with the real worker subprocesses and a tiny real training config."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from rlpd_cli.cli import app
+from rlpd_cli.results import EVAL_COLUMNS, TRAIN_COLUMNS, find_run_dirs
+
+TINY_AGENT = "{hidden_dim: 16, ensemble_size: 2, num_min_qs: 2, utd: 2, batch_size: 32, init_temperature: 0.1}"
+
+
+def tiny_suite(tmp_path: Path, name: str = "tiny", steps: int = 300, variants: str = "rlpd: {}",
+               seeds: int = 1, extra: str = "") -> Path:
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(textwrap.dedent(f"""\
+        name: {name}
+        seeds: {seeds}
+        budget: {{steps: {steps}, start_training: 100, eval_every: 150, eval_episodes: 2, log_every: 50,
+                 checkpoint_every: 100}}
+        agent: {TINY_AGENT}
+        tasks: [pointmaze-umaze]
+        variants:
+          {variants}
+        """) + extra)
+    return path
+
+
+def rlpd(*args: str, env: dict | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "rlpd_cli", *args], capture_output=True, text=True,
+                          timeout=timeout, env={**os.environ, **(env or {})})
+
+
+def statuses(out: Path) -> dict[str, dict]:
+    return {str(rd.path.relative_to(out)): rd.read_status() for rd in find_run_dirs(out)}
+
+
+def test_dry_run_writes_nothing(tmp_path, minari_store):
+    out = tmp_path / "out"
+    result = CliRunner().invoke(app, ["run", str(tiny_suite(tmp_path)), "--out", str(out), "--dry-run",
+                                      "--seeds", "3"])
+    assert result.exit_code == 0, result.output
+    assert "3 planned run(s)" in result.output and "pointmaze-umaze" in result.output
+    assert not out.exists()
+
+
+def test_two_runs_through_real_workers_then_rerun_skips(tmp_path, minari_store):
+    out = tmp_path / "out"
+    suite = tiny_suite(tmp_path, variants="rlpd: {}\n  online: {algo: online}")
+    result = CliRunner().invoke(app, ["run", str(suite), "--out", str(out), "--workers", "2"])
+    assert result.exit_code == 0, result.output
+    runs = list(find_run_dirs(out))
+    assert len(runs) == 2
+    for rd in runs:
+        status = rd.read_status()
+        assert status["state"] == "done" and status["step"] == 300
+        assert rd.read_spec().run_id == rd.path.name.split("-")[-1]
+        evals = pd.read_csv(rd.path / "eval.csv")
+        assert list(evals.columns) == EVAL_COLUMNS
+        assert list(evals["step"]) == [0, 150, 300]
+        assert evals["normalized_score"].between(0, 100).all()
+        train = pd.read_csv(rd.path / "train.csv")
+        assert list(train.columns) == TRAIN_COLUMNS
+        assert list(train["step"]) == [150, 200, 250, 300]  # updates start after 100 random steps
+        assert train["critic_loss"].notna().all() and train["q_max"].notna().all()
+        assert not (rd.path / "checkpoint").exists()
+    mtimes = {rd.path: (rd.path / "eval.csv").stat().st_mtime for rd in runs}
+
+    again = CliRunner().invoke(app, ["run", str(suite), "--out", str(out)])
+    assert again.exit_code == 0, again.output
+    assert "2 finished run(s) skipped" in again.output
+    assert {rd.path: (rd.path / "eval.csv").stat().st_mtime for rd in find_run_dirs(out)} == mtimes
+
+    changed = CliRunner().invoke(app, ["run", str(suite), "--out", str(out), "--variants", "rlpd",
+                                       "--set", "agent.utd=1"])
+    assert changed.exit_code == 0, changed.output
+    assert len(list(find_run_dirs(out))) == 3  # a changed config is a new run dir, the old one is kept
+
+
+def test_sigkilled_worker_is_failed_and_the_other_run_finishes(tmp_path, minari_store):
+    out = tmp_path / "out"
+    suite = tiny_suite(tmp_path, steps=1500, seeds=2)
+    launcher = subprocess.Popen([sys.executable, "-m", "rlpd_cli", "run", str(suite), "--out", str(out),
+                                 "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    victim = _wait_for(lambda: next((s for s in statuses(out).values()
+                                     if s.get("state") == "running" and s.get("step", 0) > 120), None))
+    os.kill(victim["pid"], signal.SIGKILL)
+    output, _ = launcher.communicate(timeout=300)
+    assert launcher.returncode != 0, output
+    final = list(statuses(out).values())
+    assert sorted(s["state"] for s in final) == ["done", "failed"], output
+    failed = next(s for s in final if s["state"] == "failed")
+    assert "SIGKILL" in failed["error"]
+    assert "Traceback" not in output and "did not finish" in output
+
+
+def test_ctrl_c_interrupts_and_the_same_command_resumes(tmp_path, minari_store):
+    out = tmp_path / "out"
+    suite = tiny_suite(tmp_path, steps=1200)
+    cmd = [sys.executable, "-m", "rlpd_cli", "run", str(suite), "--out", str(out)]
+    launcher = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    _wait_for(lambda: next((s for s in statuses(out).values() if s.get("step", 0) > 250), None))
+    launcher.send_signal(signal.SIGINT)
+    output, _ = launcher.communicate(timeout=120)
+    assert launcher.returncode == 130, output
+    assert "Resume with the same command" in output
+    (status,) = statuses(out).values()
+    assert status["state"] == "interrupted"
+    (rd,) = find_run_dirs(out)
+    assert (rd.path / "checkpoint" / "loop.json").exists()
+    stopped_at = json.loads((rd.path / "checkpoint" / "loop.json").read_text())["step"]
+    assert stopped_at > 250
+
+    resumed = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stdout + resumed.stderr
+    assert rd.read_status()["state"] == "done"
+    evals = pd.read_csv(rd.path / "eval.csv")
+    assert list(evals["step"]) == [0, 150, 300, 450, 600, 750, 900, 1050, 1200]  # no gaps, no duplicates
+    train = pd.read_csv(rd.path / "train.csv")
+    assert train["step"].is_monotonic_increasing and train["step"].is_unique
+
+
+def test_diverging_run_is_recorded_with_its_step(tmp_path, minari_store):
+    out = tmp_path / "out"
+    extra = ""
+    suite = tiny_suite(tmp_path, steps=400, extra=extra)
+    text = suite.read_text().replace("tasks: [pointmaze-umaze]",
+                                     "tasks:\n  - {name: pointmaze-umaze, reward_scale: 1.0e+38}")
+    suite.write_text(text)
+    result = rlpd("run", str(suite), "--out", str(out))
+    assert result.returncode != 0
+    (status,) = statuses(out).values()
+    assert status["state"] == "diverged" and 100 < status["diverged_step"] <= 400
+    assert "diverged" in result.stdout and "Traceback" not in result.stdout + result.stderr
+
+
+@pytest.mark.parametrize("content, expected", [
+    ("name: x\ntasks: [pointmaze-umaze]\nbudgett: {}\n", ":3: budgett: unknown key 'budgett'; did you mean 'budget'"),
+    ("name: x\ntasks: [hoper-medium]\n", "unknown task 'hoper-medium'"),
+    ("name: x\ntasks: [pointmaze-umaze]\nagent: {utd: 0}\n", ":3: agent.utd"),
+])
+def test_user_errors_are_one_clear_message_without_traceback(tmp_path, content, expected):
+    path = tmp_path / "bad.yaml"
+    path.write_text(content)
+    for command in ("run", "validate"):
+        result = rlpd(command, str(path), "--out", str(tmp_path)) if command == "run" else rlpd(command, str(path))
+        assert result.returncode == 2, result.stderr
+        assert expected in result.stderr
+        assert "Traceback" not in result.stderr + result.stdout
+
+
+def test_missing_suite_file_and_missing_dataset_are_clear(tmp_path, minari_store):
+    result = rlpd("run", str(tmp_path / "nope.yaml"))
+    assert result.returncode == 2 and "no such suite file" in result.stderr and "Traceback" not in result.stderr
+    suite = tmp_path / "s.yaml"
+    suite.write_text("name: s\ntasks: [antmaze-umaze]\n")
+    result = rlpd("run", str(suite), "--out", str(tmp_path / "out"))
+    assert result.returncode != 0
+    assert "rlpd data download D4RL/antmaze/umaze-v1" in result.stderr
+    assert "Traceback" not in result.stderr
+    assert not list(find_run_dirs(tmp_path / "out"))
+
+
+def _wait_for(probe, timeout: float = 240.0, every: float = 0.2):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        value = probe()
+        if value:
+            return value
+        time.sleep(every)
+    raise AssertionError("timed out waiting")
