@@ -15,6 +15,7 @@ new directory and a finished one is never overwritten.
 from __future__ import annotations
 
 import csv
+import fcntl
 import json
 import math
 import os
@@ -23,7 +24,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import IO, Any, Literal
 
 from rlpd_cli.specs import RunSpec
 
@@ -33,6 +34,7 @@ EVAL_CSV = "eval.csv"
 TRAIN_CSV = "train.csv"
 CHECKPOINT_DIR = "checkpoint"
 WORKER_LOG = "worker.log"
+LOCK_FILE = ".lock"
 
 State = Literal["queued", "running", "done", "failed", "diverged", "interrupted"]
 STATES: tuple[str, ...] = ("queued", "running", "done", "failed", "diverged", "interrupted")
@@ -104,6 +106,28 @@ class RunDir:
     @property
     def worker_log(self) -> Path:
         return self.path / WORKER_LOG
+
+    # -- one worker per run at a time ------------------------------------------------------------------
+    def acquire(self) -> IO[bytes] | None:
+        """Take the run's lock for the life of the returned file; None if another process holds it."""
+        self.path.mkdir(parents=True, exist_ok=True)
+        handle = (self.path / LOCK_FILE).open("ab")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            return None
+        return handle
+
+    def is_locked(self) -> bool:
+        """True while a worker (of this or another launcher) is running this run."""
+        if not (self.path / LOCK_FILE).exists():
+            return False
+        handle = self.acquire()
+        if handle is None:
+            return True
+        handle.close()
+        return False
 
 
 class CsvLog:

@@ -16,8 +16,12 @@ import tempfile
 import time
 import traceback
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-EXIT_DONE, EXIT_FAILED, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 1, 3, 130
+if TYPE_CHECKING:
+    from rlpd_cli.results import RunDir
+
+EXIT_DONE, EXIT_FAILED, EXIT_DIVERGED, EXIT_BUSY, EXIT_INTERRUPTED = 0, 1, 3, 4, 130
 ERROR_TAIL_LINES = 30
 
 
@@ -38,11 +42,21 @@ def _raise_interrupt(signum: int, frame: object) -> None:
 
 
 def run_worker(run_path: Path) -> int:
-    from rlpd_cli import train
-    from rlpd_cli.errors import Diverged, RlpdError
     from rlpd_cli.results import RunDir
 
     run_dir = RunDir(run_path)
+    lock = run_dir.acquire()
+    if lock is None:  # another launcher's worker is on this run: leave it alone
+        print(f"{run_path} is being run by another process; not starting it twice", file=sys.stderr)
+        return EXIT_BUSY
+    with lock:
+        return _run_locked(run_dir, run_path)
+
+
+def _run_locked(run_dir: RunDir, run_path: Path) -> int:
+    from rlpd_cli import train
+    from rlpd_cli.errors import Diverged, RlpdError
+
     try:
         spec = run_dir.read_spec()
     except Exception as exc:  # a broken run.json is a failed run, not a traceback

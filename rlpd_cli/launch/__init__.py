@@ -19,6 +19,7 @@ from rich.console import Console
 from rlpd_cli.launch.progress import ProgressView
 from rlpd_cli.plan import PlannedRun
 from rlpd_cli.results import RunDir
+from rlpd_cli.worker import EXIT_BUSY
 
 LOG_TAIL_LINES = 20
 
@@ -41,8 +42,8 @@ def prepare(runs: list[PlannedRun], force: bool) -> tuple[list[PlannedRun], list
     """Write run.json for every run to execute. Finished runs are skipped unless --force (which clears them)."""
     todo, skipped = [], []
     for run in runs:
-        if run.done and not force:
-            skipped.append(run)
+        if (run.done and not force) or run.run_dir.is_locked():
+            skipped.append(run)  # finished, or being run right now by another launcher
             continue
         if force and run.run_dir.path.exists():
             shutil.rmtree(run.run_dir.path)
@@ -56,7 +57,7 @@ def prepare(runs: list[PlannedRun], force: bool) -> tuple[list[PlannedRun], list
 def finalize(run_dir: RunDir, returncode: int | None, note: str = "") -> str:
     """Record what a worker could not: a kill by signal, or an exit without a final state."""
     state = run_dir.state
-    if state in ("done", "failed", "diverged", "interrupted"):
+    if state in ("done", "failed", "diverged", "interrupted") or returncode == EXIT_BUSY:
         return state
     if returncode is not None and returncode < 0:
         sig = signal.Signals(-returncode).name

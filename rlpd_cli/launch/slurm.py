@@ -19,7 +19,7 @@ from rlpd_cli.plan import PlannedRun
 POLL_S = 1.0
 
 
-def _job(run_dir: str) -> int:
+def _run_job(run_dir: str) -> int:
     from rlpd_cli.worker import main
 
     return main([run_dir])
@@ -39,7 +39,7 @@ def run_slurm(runs: list[PlannedRun], view: ProgressView, *, workers: int, folde
     jobs = []
     with executor.batch():
         for run in runs:
-            jobs.append((executor.submit(_job, str(run.run_dir.path)), run))
+            jobs.append((executor.submit(_run_job, str(run.run_dir.path)), run))
     pending = list(jobs)
     try:
         while pending:
@@ -58,7 +58,7 @@ def run_slurm(runs: list[PlannedRun], view: ProgressView, *, workers: int, folde
     except KeyboardInterrupt:
         for job, _run in pending:
             job.cancel(check=False)
-        for _job, run in pending:
+        for _, run in pending:
             if run.run_dir.state not in ("done", "failed", "diverged"):
                 run.run_dir.update_status(state="interrupted", error="interrupted; rerun the same command to resume")
         return False
