@@ -139,6 +139,31 @@ def validate(suite_file: Annotated[Path, typer.Argument(help="Suite YAML to chec
                   f"{len(suite.variants)} variant(s), {len(suite.seed_list)} seed(s) -> {len(runs)} runs")
 
 
+@app.command()
+def status(results_dir: Annotated[Path, typer.Argument(help="A results directory.")] = Path("results")) -> None:
+    """The state of every run below a results directory (works for any backend, while it runs too)."""
+    from rlpd_cli.launch.progress import STYLE, fmt_duration
+    from rlpd_cli.results import find_run_dirs
+
+    runs = list(find_run_dirs(results_dir)) if results_dir.is_dir() else []
+    if not runs:
+        raise RlpdError(f"{results_dir}: no run directories found",
+                        hint="run a suite first, e.g. `rlpd run suites/quickstart.yaml`")
+    table = Table(title=f"{len(runs)} run(s) in {results_dir}")
+    for col in ("run", "state", "step", "score", "wall", "note"):
+        table.add_column(col, overflow="fold")
+    for rd in runs:
+        st = rd.read_status()
+        state = st.get("state", "queued")
+        score = st.get("latest_score")
+        note = str(st.get("error") or "").strip().splitlines()
+        table.add_row(str(rd.path.relative_to(results_dir)), f"[{STYLE.get(state, '')}]{state}[/]",
+                      f"{st.get('step', 0):,}/{st.get('total_steps', 0):,}",
+                      f"{score:.1f}" if isinstance(score, int | float) else "-",
+                      fmt_duration(st.get("wall_time_s")), note[-1][:100] if note and state != "done" else "")
+    console.print(table)
+
+
 @app.command("tasks")
 def tasks_cmd() -> None:
     """List known tasks: domain, dataset, and whether the dataset is available locally."""
