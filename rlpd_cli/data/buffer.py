@@ -1,0 +1,117 @@
+"""The online replay buffer (a ring buffer of transitions) and the symmetric sampler (paper Sec. 4.1).
+
+The buffer stores obs and next_obs explicitly: online data is small next to the offline data, and storing
+both keeps `insert` O(1) whatever the episode structure. Checkpoints go through `save` / `load` (.npz).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from rlpd_cli.data.offline import OfflineData
+
+KEYS = ("observations", "actions", "rewards", "masks", "next_observations")
+
+
+class ReplayBuffer:
+    """Fixed-capacity FIFO of transitions (float32; masks 1.0 = not terminal, 0.0 = terminal)."""
+
+    def __init__(self, obs_dim: int, act_dim: int, capacity: int):
+        if capacity < 1:
+            raise ValueError("capacity must be >= 1")
+        self.obs_dim, self.act_dim, self.capacity = int(obs_dim), int(act_dim), int(capacity)
+        self.observations = np.zeros((capacity, obs_dim), np.float32)
+        self.actions = np.zeros((capacity, act_dim), np.float32)
+        self.rewards = np.zeros(capacity, np.float32)
+        self.masks = np.zeros(capacity, np.float32)
+        self.next_observations = np.zeros((capacity, obs_dim), np.float32)
+        self._size = 0
+        self._ptr = 0
+
+    @property
+    def size(self) -> int:
+        return self._size
+
+    def __len__(self) -> int:
+        return self._size
+
+    def insert(self, obs: np.ndarray, action: np.ndarray, reward: float, mask: float, next_obs: np.ndarray) -> None:
+        i = self._ptr
+        self.observations[i] = obs
+        self.actions[i] = action
+        self.rewards[i] = reward
+        self.masks[i] = mask
+        self.next_observations[i] = next_obs
+        self._ptr = (i + 1) % self.capacity
+        self._size = min(self._size + 1, self.capacity)
+
+    def _insert_many(self, batch: dict[str, np.ndarray]) -> None:
+        n = len(batch["rewards"])
+        if n > self.capacity:
+            batch = {k: v[-self.capacity:] for k, v in batch.items()}
+            n = self.capacity
+        idx = (self._ptr + np.arange(n)) % self.capacity
+        for key in KEYS:
+            getattr(self, key)[idx] = batch[key]
+        self._ptr = int((self._ptr + n) % self.capacity)
+        self._size = min(self._size + n, self.capacity)
+
+    def extend(self, offline: OfflineData, chunk: int = 100_000) -> None:
+        """Copy offline transitions into the buffer (SACfD's buffer initialization), in chunks."""
+        if offline.obs_dim != self.obs_dim or offline.act_dim != self.act_dim:
+            raise ValueError(f"offline data ({offline.obs_dim}, {offline.act_dim}) does not match the buffer "
+                             f"({self.obs_dim}, {self.act_dim})")
+        for start in range(0, offline.size, chunk):
+            self._insert_many(offline.gather(np.arange(start, min(start + chunk, offline.size))))
+
+    def gather(self, idx: np.ndarray) -> dict[str, np.ndarray]:
+        idx = np.asarray(idx)
+        return {key: getattr(self, key)[idx] for key in KEYS}
+
+    def save(self, path: str | Path) -> None:
+        """Only the filled part is written (uncompressed .npz: fast, and float noise compresses badly)."""
+        order = (np.arange(self._size) + (self._ptr - self._size)) % self.capacity  # oldest first
+        np.savez(path, capacity=self.capacity, **{key: getattr(self, key)[order] for key in KEYS})
+
+    @classmethod
+    def load(cls, path: str | Path, capacity: int | None = None) -> ReplayBuffer:
+        with np.load(path) as f:
+            data = {key: f[key] for key in KEYS}
+            saved_capacity = int(f["capacity"])
+        buf = cls(data["observations"].shape[1], data["actions"].shape[1], capacity or saved_capacity)
+        buf._insert_many(data)
+        return buf
+
+
+class MixedSampler:
+    """Symmetric sampling: every minibatch has exactly `offline_batch_size` offline rows and
+    `batch_size - offline_batch_size` online rows, uniformly with replacement within each source.
+
+    `sample(rng, utd)` draws all utd minibatches in one vectorized gather per source and returns arrays shaped
+    [utd, batch_size, ...]; rows [:, :batch_size - offline_batch_size] are online, the rest offline.
+    """
+
+    def __init__(self, online: ReplayBuffer, offline: OfflineData | None, batch_size: int, offline_batch_size: int):
+        if not 0 <= offline_batch_size <= batch_size:
+            raise ValueError(f"offline_batch_size {offline_batch_size} must be in [0, batch_size={batch_size}]")
+        if offline_batch_size > 0 and (offline is None or offline.size == 0):
+            raise ValueError("offline_batch_size > 0 needs non-empty offline data")
+        self.online, self.offline = online, offline
+        self.batch_size, self.offline_batch_size = int(batch_size), int(offline_batch_size)
+        self.online_batch_size = self.batch_size - self.offline_batch_size
+
+    def sample(self, rng: np.random.Generator, utd: int = 1) -> dict[str, np.ndarray]:
+        parts = []
+        if self.online_batch_size:
+            if self.online.size == 0:
+                raise ValueError("the online buffer is empty; collect some steps before sampling")
+            idx = rng.integers(0, self.online.size, size=(utd, self.online_batch_size))
+            parts.append(self.online.gather(idx))
+        if self.offline_batch_size:
+            idx = rng.integers(0, self.offline.size, size=(utd, self.offline_batch_size))
+            parts.append(self.offline.gather(idx))
+        if len(parts) == 1:
+            return parts[0]
+        return {key: np.concatenate([p[key] for p in parts], axis=1) for key in KEYS}

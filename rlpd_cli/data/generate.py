@@ -1,0 +1,248 @@
+"""Embedded datasets: a scripted PointMaze expert written out as real Minari datasets.
+
+The quickstart needs offline data without a download, so we generate it. The expert runs a BFS over the
+maze cells (`env.unwrapped.maze.maze_map`) toward the goal cell and PD-controls the ball to the centre of
+the next cell on the shortest path (the goal itself once in the goal cell): a = Kp (w - x) - Kd v + noise,
+Kp = 5, Kd = 0.5. STACK.md measured 20/20 successes on UMaze and Medium; tests check the success rate.
+
+Two kinds, both in `continuing_task=False` envs (the episode terminates at the goal, like the tasks'
+online and evaluation envs):
+- diverse (D4RL maze2d-style broad data): many episodes from a random start cell to a random goal cell;
+- expert (narrow data): a few episodes from the fixed evaluation start to the fixed evaluation goal.
+Everything is deterministic for a seed: episode k resets with seed `seed + k` and draws its cells and
+action noise from `default_rng([seed, k])`.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+R, G = "r", "g"
+
+# Far-apart fixed evaluation pairs (random pairs give an untrained policy 0-0.3 success: STACK.md).
+# UMaze: the two ends of the U; Medium / Large: D4RL's maze2d/antmaze evaluation corners.
+POINTMAZE_EVAL_MAPS: dict[str, list[list]] = {
+    "umaze": [[1, 1, 1, 1, 1],
+              [1, G, 0, 0, 1],
+              [1, 1, 1, 0, 1],
+              [1, R, 0, 0, 1],
+              [1, 1, 1, 1, 1]],
+    "medium": [[1, 1, 1, 1, 1, 1, 1, 1],
+               [1, R, 0, 1, 1, 0, 0, 1],
+               [1, 0, 0, 1, 0, 0, 0, 1],
+               [1, 1, 0, 0, 0, 1, 1, 1],
+               [1, 0, 0, 1, 0, 0, 0, 1],
+               [1, 0, 1, 0, 0, 1, 0, 1],
+               [1, 0, 0, 0, 1, 0, G, 1],
+               [1, 1, 1, 1, 1, 1, 1, 1]],
+    "large": [[1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1],
+              [1, R, 0, 0, 0, 1, 0, 0, 0, 0, 0, 1],
+              [1, 0, 1, 1, 0, 1, 0, 1, 0, 1, 0, 1],
+              [1, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1],
+              [1, 0, 1, 1, 1, 1, 0, 1, 1, 1, 0, 1],
+              [1, 0, 0, 1, 0, 1, 0, 0, 0, 0, 0, 1],
+              [1, 1, 0, 1, 0, 1, 0, 1, 0, 1, 1, 1],
+              [1, 0, 0, 1, 0, 0, 0, 1, 0, G, 0, 1],
+              [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]],
+}
+POINTMAZE_ENV_IDS = {"umaze": "PointMaze_UMaze-v3", "medium": "PointMaze_Medium-v3", "large": "PointMaze_Large-v3"}
+# gymnasium-robotics' own time limits for these mazes.
+POINTMAZE_HORIZONS = {"umaze": 300, "medium": 600, "large": 800}
+
+
+@dataclass(frozen=True)
+class EmbeddedDataset:
+    """A dataset we generate instead of download."""
+
+    dataset_id: str
+    maze: str  # umaze | medium | large
+    kind: str  # diverse | expert
+    size: int  # transitions (diverse) or episodes (expert)
+    noise: float = 0.2
+    seed: int = 0
+
+    @property
+    def name(self) -> str:
+        return self.dataset_id.split("/", 1)[1].rsplit("-v", 1)[0]
+
+
+EMBEDDED: dict[str, EmbeddedDataset] = {d.dataset_id: d for d in (
+    # Sizes keep first-use generation to seconds on one core (~20k env steps/s).
+    EmbeddedDataset("rlpd/pointmaze-umaze-diverse-v0", "umaze", "diverse", 50_000),
+    EmbeddedDataset("rlpd/pointmaze-medium-diverse-v0", "medium", "diverse", 150_000),
+    EmbeddedDataset("rlpd/pointmaze-large-diverse-v0", "large", "diverse", 300_000),
+    EmbeddedDataset("rlpd/pointmaze-umaze-expert-v0", "umaze", "expert", 20, noise=0.1),
+    EmbeddedDataset("rlpd/pointmaze-medium-expert-v0", "medium", "expert", 30, noise=0.1),
+)}
+
+
+def find_embedded(name: str) -> EmbeddedDataset | None:
+    """By dataset id ('rlpd/pointmaze-umaze-diverse-v0') or short name ('pointmaze-umaze-diverse')."""
+    if name in EMBEDDED:
+        return EMBEDDED[name]
+    return next((d for d in EMBEDDED.values() if d.name == name), None)
+
+
+def plain_map(maze_map: list[list]) -> list[list]:
+    """The maze with its reset/goal marks removed (every free cell can be a start or a goal)."""
+    return [[1 if c == 1 else 0 for c in row] for row in maze_map]
+
+
+def eval_env_kwargs(maze: str) -> dict:
+    """gym.make kwargs of the fixed start/goal env the PointMaze tasks train online in and evaluate on."""
+    return {"maze_map": POINTMAZE_EVAL_MAPS[maze], "continuing_task": False, "reset_target": False,
+            "max_episode_steps": POINTMAZE_HORIZONS[maze]}
+
+
+class MazeExpert:
+    """Shortest-path waypoints (BFS over cells) + PD control toward the next waypoint."""
+
+    def __init__(self, maze, kp: float = 5.0, kd: float = 0.5):
+        self.maze = maze
+        self.kp, self.kd = kp, kd
+        self._free = [[c != 1 for c in row] for row in maze.maze_map]
+        self._goal_cell: tuple[int, int] | None = None
+        self._dist: dict[tuple[int, int], int] = {}
+
+    def _bfs(self, goal: tuple[int, int]) -> None:
+        dist = {goal: 0}
+        queue = deque([goal])
+        while queue:
+            i, j = queue.popleft()
+            for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+                n = (i + di, j + dj)
+                if 0 <= n[0] < len(self._free) and 0 <= n[1] < len(self._free[0]) and self._free[n[0]][n[1]] \
+                        and n not in dist:
+                    dist[n] = dist[(i, j)] + 1
+                    queue.append(n)
+        self._goal_cell, self._dist = goal, dist
+
+    def waypoint(self, xy: np.ndarray, goal_xy: np.ndarray) -> np.ndarray:
+        goal = tuple(int(v) for v in self.maze.cell_xy_to_rowcol(goal_xy))
+        if goal != self._goal_cell:
+            self._bfs(goal)
+        cell = tuple(int(v) for v in self.maze.cell_xy_to_rowcol(xy))
+        d = self._dist.get(cell)
+        if d is None or d == 0:
+            return goal_xy
+        i, j = cell
+        for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            n = (i + di, j + dj)
+            if self._dist.get(n) == d - 1:
+                return self.maze.cell_rowcol_to_xy(np.array(n))
+        return goal_xy
+
+    def __call__(self, obs: dict) -> np.ndarray:
+        x, v = obs["observation"][:2], obs["observation"][2:4]
+        target = self.waypoint(x, obs["desired_goal"])
+        return np.clip(self.kp * (target - x) - self.kd * v, -1.0, 1.0)
+
+
+def _free_cells(maze_map: list[list]) -> list[tuple[int, int]]:
+    return [(i, j) for i, row in enumerate(maze_map) for j, c in enumerate(row) if c != 1]
+
+
+def rollout_episodes(spec: EmbeddedDataset, progress: Callable[[int, int], None] | None = None):
+    """Run the expert; returns (list of minari EpisodeBuffer, number of successful episodes)."""
+    from minari.data_collector import EpisodeBuffer
+
+    from rlpd_cli.envs.wrappers import make_quiet
+
+    horizon = POINTMAZE_HORIZONS[spec.maze]
+    eval_map = POINTMAZE_EVAL_MAPS[spec.maze]
+    env = make_quiet(POINTMAZE_ENV_IDS[spec.maze], maze_map=plain_map(eval_map), continuing_task=False,
+                     reset_target=False, max_episode_steps=horizon)
+    expert = MazeExpert(env.unwrapped.maze)
+    cells = _free_cells(eval_map)
+    start_cell = next((i, j) for i, row in enumerate(eval_map) for j, c in enumerate(row) if c == R)
+    goal_cell = next((i, j) for i, row in enumerate(eval_map) for j, c in enumerate(row) if c == G)
+    episodes, steps, k = [], 0, 0
+    total = spec.size
+    while (steps < spec.size) if spec.kind == "diverse" else (k < spec.size):
+        rng = np.random.default_rng([spec.seed, k])
+        if spec.kind == "diverse":
+            a, b = rng.choice(len(cells), size=2, replace=False)
+            options = {"reset_cell": np.array(cells[a]), "goal_cell": np.array(cells[b])}
+        else:
+            options = {"reset_cell": np.array(start_cell), "goal_cell": np.array(goal_cell)}
+        obs, info = env.reset(seed=spec.seed * 1_000_003 + k, options=options)
+        keys = ("observation", "achieved_goal", "desired_goal")
+        obs_lists = {key: [obs[key]] for key in keys}
+        actions, rewards, terms, truncs, succ = [], [], [], [], [bool(info["success"])]
+        while True:
+            action = expert(obs) + spec.noise * rng.standard_normal(2)
+            action = np.clip(action, -1.0, 1.0).astype(np.float32)
+            obs, reward, terminated, truncated, info = env.step(action)
+            for key in keys:
+                obs_lists[key].append(obs[key])
+            actions.append(action)
+            rewards.append(float(reward))
+            terms.append(bool(terminated))
+            truncs.append(bool(truncated))
+            succ.append(bool(info["success"]))
+            if terminated or truncated:
+                break
+        if spec.kind == "diverse" and steps + len(rewards) > spec.size:
+            # Cut the last episode at the budget: a time-limit-style truncation, not a terminal.
+            cut = spec.size - steps
+            obs_lists = {key: v[:cut + 1] for key, v in obs_lists.items()}
+            actions, rewards, terms, truncs = actions[:cut], rewards[:cut], terms[:cut], truncs[:cut]
+            succ = succ[:cut + 1]
+            if terms and not terms[-1]:
+                truncs[-1] = True
+        if not rewards:
+            break
+        episodes.append(EpisodeBuffer(
+            id=k, seed=spec.seed * 1_000_003 + k,
+            observations={key: np.asarray(v, np.float64) for key, v in obs_lists.items()},
+            actions=np.asarray(actions, np.float32), rewards=rewards, terminations=terms, truncations=truncs,
+            infos={"success": np.asarray(succ, bool)},
+        ))
+        steps += len(rewards)
+        k += 1
+        if progress is not None:
+            progress(steps if spec.kind == "diverse" else k, total)
+    env.close()
+    return episodes, sum(int(ep.terminations[-1]) for ep in episodes)
+
+
+def write_embedded(spec: EmbeddedDataset, dataset_id: str | None = None,
+                   progress: Callable[[int, int], None] | None = None) -> str:
+    """Generate `spec` and write it with minari's own API under `dataset_id` (default: spec's id)."""
+    import gymnasium as gym
+    import minari
+
+    from rlpd_cli.envs.wrappers import quiet, register_envs
+
+    register_envs()
+    dataset_id = dataset_id or spec.dataset_id
+    episodes, successes = rollout_episodes(spec, progress)
+    horizon = POINTMAZE_HORIZONS[spec.maze]
+    env_id = POINTMAZE_ENV_IDS[spec.maze]
+    eval_kwargs = eval_env_kwargs(spec.maze)
+    collect_spec = copy.deepcopy(gym.spec(env_id))
+    collect_spec.kwargs = {**collect_spec.kwargs, "maze_map": plain_map(POINTMAZE_EVAL_MAPS[spec.maze]),
+                           "continuing_task": False, "reset_target": False}
+    collect_spec.max_episode_steps = horizon
+    eval_spec = copy.deepcopy(gym.spec(env_id))
+    eval_spec.kwargs = {**eval_spec.kwargs, **{k: v for k, v in eval_kwargs.items() if k != "max_episode_steps"}}
+    eval_spec.max_episode_steps = horizon
+    what = ("random start and goal cells" if spec.kind == "diverse"
+            else "the fixed evaluation start and goal")
+    with quiet():
+        minari.create_dataset_from_buffers(
+            dataset_id=dataset_id, buffer=episodes, env=collect_spec, eval_env=eval_spec,
+            algorithm_name="rlpd-bfs-pd-expert", author="rlpd",
+            code_permalink="rlpd_cli/data/generate.py",
+            # Sparse reward, terminating at the goal: return 1 = success, 0 = failure.
+            ref_min_score=0.0, ref_max_score=1.0,
+            description=(f"Scripted BFS + PD expert (Kp=5, Kd=0.5, action noise {spec.noise}) in {env_id} "
+                         f"(continuing_task=False), episodes from {what}; {successes}/{len(episodes)} "
+                         f"episodes reached the goal. Generated by rlpd, seed {spec.seed}."),
+        )
+    return dataset_id

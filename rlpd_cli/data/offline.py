@@ -1,0 +1,231 @@
+"""Offline transitions, with every observation stored once and shared between processes.
+
+Layout: episode e with T_e transitions owns T_e + 1 consecutive rows of `observations` (its states
+s_0..s_T), so a transition t reads obs row `obs_index[t]` and next-obs row `next_index[t]` (= obs_index + 1).
+That halves observation memory against storing obs and next_obs, and makes next observations right across
+episode boundaries by construction.
+
+The big arrays live in a float32 `.npy` cache next to the dataset and are opened with
+`np.load(mmap_mode="r")`: N workers loading the same dataset share one copy in the page cache instead of
+holding N private ones (measured in benchmarks/data_memory.py). Rewards and masks are small (4 bytes per
+transition) and are materialized in RAM after the task's training-reward transform.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rlpd_cli.errors import DatasetError
+
+CACHE_VERSION = 1
+# Arrays of the cache; `success` is optional (Adroit's info['success'], used by the binary reward).
+_CACHED = ("observations", "actions", "rewards", "terminals", "episode_lengths")
+
+
+@dataclass(frozen=True)
+class RawEpisodes:
+    """Episodes as read from a file, before any reward transform.
+
+    observations: [sum(T_e + 1), obs_dim]; actions [N, act_dim]; rewards, terminals (and success) [N];
+    episode_lengths [E] with sum = N.
+    """
+
+    observations: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    terminals: np.ndarray
+    episode_lengths: np.ndarray
+    success: np.ndarray | None = None
+
+    @property
+    def size(self) -> int:
+        return int(self.actions.shape[0])
+
+
+def concat_episodes(parts: list[RawEpisodes]) -> RawEpisodes:
+    if len(parts) == 1:
+        return parts[0]
+    success = None
+    if all(p.success is not None for p in parts):
+        success = np.concatenate([p.success for p in parts])
+    return RawEpisodes(
+        observations=np.concatenate([p.observations for p in parts]),
+        actions=np.concatenate([p.actions for p in parts]),
+        rewards=np.concatenate([p.rewards for p in parts]),
+        terminals=np.concatenate([p.terminals for p in parts]),
+        episode_lengths=np.concatenate([p.episode_lengths for p in parts]),
+        success=success,
+    )
+
+
+class OfflineData:
+    """A fixed dataset of transitions; `gather(idx)` returns a training batch."""
+
+    def __init__(self, observations: np.ndarray, actions: np.ndarray, rewards: np.ndarray, masks: np.ndarray,
+                 episode_lengths: np.ndarray, source: str = ""):
+        lengths = np.asarray(episode_lengths, np.int64)
+        n = int(lengths.sum())
+        if actions.shape[0] != n or rewards.shape[0] != n or masks.shape[0] != n:
+            raise ValueError("actions, rewards and masks must have sum(episode_lengths) rows")
+        if observations.shape[0] != n + len(lengths):
+            raise ValueError("observations must have T_e + 1 rows per episode")
+        self.observations = observations
+        self.actions = actions
+        self.rewards = np.asarray(rewards, np.float32)
+        self.masks = np.asarray(masks, np.float32)
+        self.episode_lengths = lengths
+        self.source = source
+        # Transition t of episode e reads obs row (start of e's rows) + t; episode e's rows start at
+        # (transitions before e) + e.
+        episode_of = np.repeat(np.arange(len(lengths)), lengths)
+        self.obs_index = (np.arange(n) + episode_of).astype(np.int64)
+        self.next_index = self.obs_index + 1
+
+    @property
+    def size(self) -> int:
+        return int(self.actions.shape[0])
+
+    def __len__(self) -> int:
+        return self.size
+
+    @property
+    def num_episodes(self) -> int:
+        return int(len(self.episode_lengths))
+
+    @property
+    def obs_dim(self) -> int:
+        return int(self.observations.shape[1])
+
+    @property
+    def act_dim(self) -> int:
+        return int(self.actions.shape[1])
+
+    @property
+    def nbytes(self) -> int:
+        return int(sum(a.nbytes for a in (self.observations, self.actions, self.rewards, self.masks,
+                                           self.obs_index, self.next_index)))
+
+    def gather(self, idx: np.ndarray) -> dict[str, np.ndarray]:
+        """Transitions `idx` (any shape) -> dict of float32 arrays shaped idx.shape + feature shape."""
+        idx = np.asarray(idx)
+        flat = idx.reshape(-1)
+        oi, ni = self.obs_index[flat], self.next_index[flat]
+        # One sorted fancy-index per array: sorting keeps mmap reads sequential-ish.
+        batch = {
+            "observations": np.asarray(self.observations[oi], np.float32),
+            "actions": np.asarray(self.actions[flat], np.float32),
+            "rewards": self.rewards[flat],
+            "masks": self.masks[flat],
+            "next_observations": np.asarray(self.observations[ni], np.float32),
+        }
+        return {k: v.reshape(idx.shape + v.shape[1:]) for k, v in batch.items()}
+
+    @classmethod
+    def from_raw(cls, raw: RawEpisodes, reward_fn: Callable[[np.ndarray], np.ndarray] | None = None,
+                 use_success: bool = False, source: str = "") -> OfflineData:
+        """Apply the training reward (masks = 1 - terminals: time limits are never terminals)."""
+        if use_success:
+            if raw.success is None:
+                raise DatasetError(f"{source}: the dataset has no per-step 'success' info",
+                                   hint="binary-reward tasks need infos/success (Minari) or "
+                                        "infos/goal_achieved (D4RL) in the file")
+            rewards = raw.success.astype(np.float32)
+        else:
+            rewards = np.asarray(raw.rewards, np.float32)
+        if reward_fn is not None:
+            rewards = np.asarray(reward_fn(rewards), np.float32)
+        masks = 1.0 - np.asarray(raw.terminals, np.float32)
+        return cls(raw.observations, raw.actions, rewards, masks, raw.episode_lengths, source=source)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The .npy cache
+# ---------------------------------------------------------------------------------------------------------
+
+def _fingerprint(paths: list[Path]) -> str:
+    parts = [f"v{CACHE_VERSION}"]
+    for p in paths:
+        files = sorted(p.rglob("*")) if p.is_dir() else [p]
+        for f in files:
+            if f.is_file() and "rlpd_cache" not in f.parts:
+                st = f.stat()
+                parts.append(f"{f}:{st.st_size}:{st.st_mtime_ns}")
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:16]
+
+
+def user_cache_root() -> Path:
+    return Path(os.environ.get("RLPD_CACHE_DIR", Path.home() / ".cache" / "rlpd"))
+
+
+def cached_episodes(cache_dir: Path, sources: list[Path], build: Callable[[], RawEpisodes]) -> RawEpisodes:
+    """RawEpisodes with big arrays memory-mapped from `cache_dir`, (re)built from `sources` when stale.
+
+    Builds into a private temporary directory and renames it into place, so concurrent workers never see a
+    half-written cache. An unwritable `cache_dir` falls back to RLPD_CACHE_DIR (~/.cache/rlpd).
+    """
+    key = _fingerprint(sources)
+    for root in (cache_dir, user_cache_root() / hashlib.sha256(str(cache_dir).encode()).hexdigest()[:16]):
+        hit = _open_cache(root, key)
+        if hit is not None:
+            return hit
+    raw = build()
+    for root in (cache_dir, user_cache_root() / hashlib.sha256(str(cache_dir).encode()).hexdigest()[:16]):
+        try:
+            _write_cache(root, key, raw)
+        except OSError:
+            continue
+        hit = _open_cache(root, key)
+        if hit is not None:
+            return hit
+    return raw  # nowhere writable: keep it in RAM
+
+
+def _open_cache(root: Path, key: str) -> RawEpisodes | None:
+    meta_path = root / "meta.json"
+    try:
+        meta = json.loads(meta_path.read_text())
+        if meta.get("key") != key:
+            return None
+        arrays = {name: np.load(root / f"{name}.npy", mmap_mode="r") for name in _CACHED}
+        success = np.load(root / "success.npy", mmap_mode="r") if meta.get("has_success") else None
+    except (OSError, ValueError, json.JSONDecodeError):
+        return None
+    return RawEpisodes(
+        observations=arrays["observations"], actions=arrays["actions"],
+        rewards=np.asarray(arrays["rewards"]), terminals=np.asarray(arrays["terminals"]),
+        episode_lengths=np.asarray(arrays["episode_lengths"]), success=None if success is None else np.asarray(success))
+
+
+def _write_cache(root: Path, key: str, raw: RawEpisodes) -> None:
+    root.parent.mkdir(parents=True, exist_ok=True)
+    tmp = root.parent / f".{root.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    tmp.mkdir()
+    try:
+        np.save(tmp / "observations.npy", np.ascontiguousarray(raw.observations, np.float32))
+        np.save(tmp / "actions.npy", np.ascontiguousarray(raw.actions, np.float32))
+        np.save(tmp / "rewards.npy", np.asarray(raw.rewards, np.float32))
+        np.save(tmp / "terminals.npy", np.asarray(raw.terminals, bool))
+        np.save(tmp / "episode_lengths.npy", np.asarray(raw.episode_lengths, np.int64))
+        if raw.success is not None:
+            np.save(tmp / "success.npy", np.asarray(raw.success, bool))
+        (tmp / "meta.json").write_text(json.dumps({"key": key, "version": CACHE_VERSION,
+                                                    "has_success": raw.success is not None}))
+        if root.exists():
+            shutil.rmtree(root, ignore_errors=True)  # stale (a source changed)
+        try:
+            os.rename(tmp, root)
+        except OSError:
+            if not (root / "meta.json").exists():
+                raise
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)

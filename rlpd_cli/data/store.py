@@ -1,0 +1,313 @@
+"""Where datasets live, and getting them there: list, download, import, generate.
+
+A dataset reference (what a task or a suite's `dataset:` names) is one of:
+- a Minari id, e.g. `D4RL/antmaze/umaze-v1`, found at `$MINARI_DATASETS_PATH/<id>` (default
+  `~/.minari/datasets`), the layout minari itself uses (`<id>/data/{main_data.hdf5, metadata.json}`);
+- `d4rl/<name>`, a D4RL HDF5 file `<name>.hdf5` searched in `$D4RL_DATASET_DIR`, then
+  `<minari root>/d4rl/` (where `rlpd data import FILE.hdf5` puts it), then `~/.d4rl/datasets`;
+- a path to a Minari dataset directory or to a D4RL-layout `.hdf5` file.
+The embedded datasets (`rlpd/pointmaze-*`) are Minari datasets that `generate_dataset` writes with minari's
+own API on first use; nothing else is ever fetched implicitly.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import json
+import os
+import shutil
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from rlpd_cli.data.generate import EMBEDDED, find_embedded, write_embedded
+from rlpd_cli.data.offline import RawEpisodes, cached_episodes, concat_episodes
+from rlpd_cli.data.sources import minari_data_path, read_d4rl_hdf5, read_minari
+from rlpd_cli.errors import DatasetError
+
+HDF5_SUFFIXES = (".hdf5", ".h5")
+
+
+def datasets_root() -> Path:
+    """$MINARI_DATASETS_PATH, else ~/.minari/datasets (minari's own rule)."""
+    env = os.environ.get("MINARI_DATASETS_PATH")
+    return Path(env).expanduser() if env else Path.home() / ".minari" / "datasets"
+
+
+def d4rl_dirs() -> list[Path]:
+    dirs = []
+    if os.environ.get("D4RL_DATASET_DIR"):
+        dirs.append(Path(os.environ["D4RL_DATASET_DIR"]).expanduser())
+    dirs += [datasets_root() / "d4rl", Path.home() / ".d4rl" / "datasets"]
+    return dirs
+
+
+def is_path_ref(ref: str) -> bool:
+    return ref.endswith(HDF5_SUFFIXES) or ref.startswith(("/", "./", "../", "~")) or os.sep + os.sep in ref
+
+
+def resolve(ref: str) -> Path | None:
+    """The local file/dir holding `ref`, or None when it is not on this machine."""
+    if is_path_ref(ref):
+        path = Path(ref).expanduser()
+        if path.is_file() or (path.is_dir() and minari_data_path(path) is not None):
+            return path
+        return None
+    if ref.startswith("d4rl/"):
+        stem = ref.split("/", 1)[1]
+        for d in d4rl_dirs():
+            for suffix in HDF5_SUFFIXES:
+                if (d / f"{stem}{suffix}").is_file():
+                    return d / f"{stem}{suffix}"
+        return None
+    path = datasets_root() / ref
+    return path if minari_data_path(path) is not None else None
+
+
+def where_looked(ref: str) -> str:
+    if is_path_ref(ref):
+        return str(Path(ref).expanduser())
+    if ref.startswith("d4rl/"):
+        stem = ref.split("/", 1)[1]
+        return ", ".join(str(d / f"{stem}.hdf5") for d in d4rl_dirs()) + " (D4RL_DATASET_DIR)"
+    return f"{datasets_root() / ref} (MINARI_DATASETS_PATH={datasets_root()})"
+
+
+def fetch_command(ref: str) -> str:
+    """What a user runs to get `ref` onto this machine."""
+    emb = find_embedded(ref)
+    if emb is not None:
+        return f"`rlpd data generate {emb.name}`"
+    if ref.startswith("d4rl/"):
+        stem = ref.split("/", 1)[1]
+        return (f"put the original D4RL file {stem}.hdf5 into $D4RL_DATASET_DIR, or "
+                f"`rlpd data import /path/to/{stem}.hdf5`")
+    if is_path_ref(ref):
+        return "check the path, or `rlpd data import PATH` to copy a dataset into the store"
+    return f"`rlpd data download {ref}` (needs internet and `pip install 'rlpd[download]'`)"
+
+
+def missing_error(refs: Sequence[str], label: str, alternatives: Sequence[Sequence[str]] = ()) -> DatasetError:
+    missing = [r for r in refs if resolve(r) is None]
+    ref = missing[0] if missing else refs[0]
+    message = f"{label}: dataset {ref!r} not found; looked in {where_looked(ref)}"
+    hint = f"fetch it with {fetch_command(ref)}"
+    others = [alt for alt in alternatives if list(alt) != list(refs)]
+    if others:
+        hint += "; or provide " + " or ".join(" + ".join(alt) for alt in others)
+    return DatasetError(message, hint=hint)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Reading (with the shared .npy cache)
+# ---------------------------------------------------------------------------------------------------------
+
+def _read_one(path: Path, label: str) -> RawEpisodes:
+    if path.is_file():
+        return read_d4rl_hdf5(path, label)
+    return read_minari(path, label)
+
+
+def _cache_dir(path: Path) -> Path:
+    if path.is_file():
+        return path.parent / ".rlpd-cache" / path.stem
+    return path / "rlpd_cache"  # minari stops recursing at <id>/ (it holds data/), so this stays invisible
+
+
+def load_raw(refs: Sequence[str], label: str) -> RawEpisodes:
+    """The episodes of `refs` concatenated (raw rewards), memory-mapped from the cache."""
+    paths = []
+    for ref in refs:
+        path = resolve(ref)
+        if path is None:
+            raise missing_error(refs, label)
+        paths.append(path)
+    if len(paths) == 1:
+        return cached_episodes(_cache_dir(paths[0]), paths, lambda: _read_one(paths[0], label))
+    key = hashlib.sha256("\n".join(str(p.resolve()) for p in paths).encode()).hexdigest()[:16]
+    return cached_episodes(datasets_root() / ".rlpd-cache" / f"combined-{key}", paths,
+                           lambda: concat_episodes([_read_one(p, label) for p in paths]))
+
+
+def read_metadata(ref: str) -> dict | None:
+    """A local Minari dataset's metadata.json (None for HDF5 files or when absent/unreadable)."""
+    path = resolve(ref)
+    data = minari_data_path(path) if path is not None and path.is_dir() else None
+    if data is None:
+        return None
+    try:
+        return json.loads((data / "metadata.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Listing, downloading, importing, generating
+# ---------------------------------------------------------------------------------------------------------
+
+def _size_mb(path: Path) -> float:
+    if path.is_file():
+        return path.stat().st_size / 2**20
+    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file() and "rlpd_cache" not in f.parts) / 2**20
+
+
+def _episodes(ref: str, path: Path) -> int | None:
+    meta = read_metadata(ref) if path.is_dir() else None
+    if meta is not None:
+        return meta.get("total_episodes")
+    if path.is_file():
+        try:
+            import h5py
+            import numpy as np
+
+            with h5py.File(path, "r") as f:
+                ends = np.asarray(f["terminals"][:], bool) | (np.asarray(f["timeouts"][:], bool)
+                                                              if "timeouts" in f else False)
+                return int(ends.sum() + (0 if ends[-1] else 1))
+        except Exception:
+            return None
+    return None
+
+
+def list_datasets(known: Sequence[str] = ()) -> list[dict]:
+    """Every dataset the registry knows (`known`; default: all tasks' datasets) plus every local one.
+
+    Rows: id, local, size_mb, path, episodes (None when not local), source (minari | d4rl | embedded).
+    """
+    if not known:
+        from rlpd_cli.envs.registry import known_dataset_refs
+
+        known = known_dataset_refs()
+    ids = list(dict.fromkeys([*known, *EMBEDDED]))
+    root = datasets_root()
+    if root.is_dir():
+        for meta in root.rglob("metadata.json"):
+            if meta.parent.name == "data" and ".rlpd-cache" not in meta.parts:
+                ids.append(meta.parent.parent.relative_to(root).as_posix())
+    for d in d4rl_dirs():
+        if d.is_dir():
+            ids += [f"d4rl/{f.stem}" for f in sorted(d.iterdir()) if f.suffix in HDF5_SUFFIXES]
+    rows = []
+    for ref in dict.fromkeys(ids):
+        path = resolve(ref)
+        rows.append({
+            "id": ref, "local": path is not None,
+            "size_mb": round(_size_mb(path), 2) if path is not None else None,
+            "path": str(path) if path is not None else where_looked(ref),
+            "episodes": _episodes(ref, path) if path is not None else None,
+            "source": "embedded" if ref in EMBEDDED else ("d4rl" if ref.startswith("d4rl/") else "minari"),
+        })
+    return rows
+
+
+def download_dataset(dataset_id: str) -> Path:
+    """minari.download_dataset into the store. Fails with one DatasetError offline or without minari[hf]."""
+    if find_embedded(dataset_id) is not None:
+        raise DatasetError(f"{dataset_id} is generated, not downloaded",
+                           hint=f"run {fetch_command(dataset_id)}")
+    if dataset_id.startswith("d4rl/") or is_path_ref(dataset_id):
+        raise DatasetError(f"{dataset_id} is not a Minari id; rlpd does not download D4RL files",
+                           hint=fetch_command(dataset_id))
+    existing = resolve(dataset_id)
+    if existing is not None:
+        return existing
+    try:
+        import huggingface_hub  # noqa: F401  (minari's remote storage)
+    except ImportError:
+        raise DatasetError(f"cannot download {dataset_id}: minari's download support is not installed",
+                           hint="pip install 'rlpd[download]' (minari[hf]), or copy the dataset directory here "
+                                "and run `rlpd data import PATH`") from None
+    import minari
+
+    target = datasets_root() / dataset_id
+    existed = target.exists()
+    os.environ.setdefault("MINARI_DATASETS_PATH", str(datasets_root()))
+    try:
+        minari.download_dataset(dataset_id)
+    except Exception as exc:
+        if not existed and target.exists() and minari_data_path(target) is None:
+            shutil.rmtree(target, ignore_errors=True)
+        raise DatasetError(f"cannot download {dataset_id}: {type(exc).__name__}: {str(exc).splitlines()[0][:200]}",
+                           hint="check the id (`rlpd data list`) and the network; offline, copy the dataset "
+                                "directory from another machine and run `rlpd data import PATH`") from None
+    path = resolve(dataset_id)
+    if path is None:
+        raise DatasetError(f"download of {dataset_id} finished but {datasets_root() / dataset_id} holds no dataset")
+    return path
+
+
+def import_dataset(path: str, dataset_id: str | None = None) -> str:
+    """Copy a Minari dataset dir (its id from metadata.json) or a D4RL HDF5 file (id `d4rl/<stem>`) into the
+    store. Returns the id. The source is read once first, so a corrupt file fails here, not in a run."""
+    src = Path(path).expanduser()
+    if not src.exists():
+        raise DatasetError(f"{src}: no such file or directory", hint="give a Minari dataset directory or a .hdf5 file")
+    if src.is_file():
+        if src.suffix not in HDF5_SUFFIXES:
+            raise DatasetError(f"{src}: not a .hdf5 file or a Minari dataset directory")
+        read_d4rl_hdf5(src, str(src))  # validates
+        dataset_id = dataset_id or f"d4rl/{src.stem}"
+        dest = datasets_root() / "d4rl" / f"{dataset_id.split('/', 1)[-1]}.hdf5"
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        if src.resolve() != dest.resolve():
+            shutil.copy2(src, dest.with_suffix(".hdf5.part"))
+            os.replace(dest.with_suffix(".hdf5.part"), dest)
+        return dataset_id
+    data = minari_data_path(src)
+    if data is None:
+        raise DatasetError(f"{src}: not a Minari dataset (no data/metadata.json)",
+                           hint="a Minari dataset directory holds data/main_data.hdf5 and data/metadata.json")
+    meta = json.loads((data / "metadata.json").read_text())
+    read_minari(data.parent, str(src))  # validates
+    dataset_id = dataset_id or meta["dataset_id"]
+    dest = datasets_root() / dataset_id
+    if dest.exists() and dest.resolve() == data.parent.resolve():
+        return dataset_id
+    if dest.exists():
+        shutil.rmtree(dest)
+    shutil.copytree(data, dest / "data")
+    if dataset_id != meta["dataset_id"]:
+        meta["dataset_id"] = dataset_id
+        (dest / "data" / "metadata.json").write_text(json.dumps(meta))
+    return dataset_id
+
+
+def generate_dataset(name: str, progress: Callable[[int, int], None] | None = None, force: bool = False) -> str:
+    """Generate an embedded dataset (by id or short name) into the store; returns its id.
+
+    Already there (and readable) -> returns at once unless `force`. A partial directory left by a failed
+    create (it would block the id in minari) is removed first and after a failure.
+    """
+    spec = find_embedded(name)
+    if spec is None:
+        names = ", ".join(d.name for d in EMBEDDED.values())
+        raise DatasetError(f"no embedded dataset named {name!r}", hint=f"embedded datasets: {names}")
+    target = datasets_root() / spec.dataset_id
+    # Workers starting together must not generate the same dataset twice (or read a half-written one).
+    lock_dir = datasets_root() / ".rlpd-locks"
+    lock_dir.mkdir(parents=True, exist_ok=True)
+    with open(lock_dir / f"{spec.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            return _generate_locked(spec, target, progress, force)
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def _generate_locked(spec, target: Path, progress, force: bool) -> str:
+    if target.exists() and not force and minari_data_path(target) is not None \
+            and (minari_data_path(target) / "main_data.hdf5").exists():
+        return spec.dataset_id
+    if target.exists():
+        shutil.rmtree(target)
+    root_env = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(datasets_root())
+    try:
+        write_embedded(spec, progress=progress)
+    except Exception as exc:
+        shutil.rmtree(target, ignore_errors=True)
+        raise DatasetError(f"generating {spec.dataset_id} failed: {type(exc).__name__}: {exc}") from exc
+    finally:
+        if root_env is None:
+            os.environ.pop("MINARI_DATASETS_PATH", None)
+    return spec.dataset_id

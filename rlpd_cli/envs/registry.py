@@ -1,0 +1,226 @@
+"""The task registry: task name -> env, dataset, reward transform, horizon, score, domain preset.
+
+Cheap to import: `task_names()` runs while suite YAML is validated, so nothing here imports gymnasium,
+mujoco, minari or jax at module level.
+
+Choices (documented here, the one place they are made):
+
+AntMaze (paper Sec. 5.1, App. "Further Environment Details"): Minari `D4RL/antmaze/*-v1`, collected in
+  `AntMaze_*-v4` with continuing_task=True. The online env and the evaluation env are the dataset's
+  `eval_env_spec` (fixed start/goal maze map) with continuing_task=False, so an episode terminates at the goal
+  as in D4RL and the paper; without a local dataset (or an eval spec in it) the fallback is D4RL's fixed
+  evaluation start/goal cells. Score = % of evaluation episodes reaching the goal. Training reward r - 1.
+  Observations: observation (27) + achieved_goal (2) + desired_goal (2) = 31.
+Adroit binary: env AdroitHand{Pen,Door,Relocate}-v1 with reward = info['success'] (0/1) and no early
+  termination; training reward r - 1 = success - 1 (0 on a solved step, -1 otherwise). Score =
+  (binary return + H) / H * 100 = % of timesteps solved. Horizons: pen 100 (the paper's), door/relocate 200.
+  Data: the paper uses human demonstrations + BC-policy rollouts (AWAC's data); the closest Minari data are
+  `D4RL/<task>/human-v2` + `D4RL/<task>/cloned-v2` (cloned = rollouts of a BC policy trained on the human
+  demos, mixed with them). Fallback when `cloned` is not local: `human` alone. The dataset reward is
+  infos/success as 0/1, so offline and online rewards agree. `d4rl_score` reports the dense return
+  normalized with D4RL's reference scores next to the binary score.
+Locomotion: envs HalfCheetah/Hopper/Walker2d-v5 (same observation layout as the -v2 D4RL data). Data:
+  (a) preferred, the original D4RL file `<env>-<dataset>-v2.hdf5` in $D4RL_DATASET_DIR (or imported with
+  `rlpd data import`); (b) else Minari `mujoco/<env>/{simple,medium,expert}-v0`. These are NOT identical to
+  D4RL: `random` maps to Minari `simple` (a weak policy, not uniform-random actions), `medium-expert` to
+  Minari medium + expert concatenated; `medium-replay` has no Minari counterpart and needs the D4RL file.
+  Score = D4RL normalized return x 100.
+PointMaze (embedded, generated, never downloaded; rlpd_cli/data/generate.py): `PointMaze_*-v3` with
+  continuing_task=False (terminates at the goal), fixed far-apart evaluation start/goal, horizons 300 / 600 /
+  800 (gymnasium-robotics' own). Score = % of evaluation episodes reaching the goal. Training reward r - 1.
+  pointmaze-{umaze,medium,large}: broad data (random start/goal cells); pointmaze-{umaze,medium}-expert:
+  narrow data (20 / 30 noisy expert episodes on the evaluation start/goal).
+Custom: any gymnasium env id + a Minari id / Minari dir / D4RL-style HDF5; score normalized by the given
+  reference scores (NaN without), r' = reward_scale * r + reward_bias.
+"""
+
+from __future__ import annotations
+
+import difflib
+from typing import TYPE_CHECKING, Any
+
+from rlpd_cli.errors import TaskError
+
+if TYPE_CHECKING:
+    from rlpd_cli.envs.task import Task
+    from rlpd_cli.specs import TaskEntry
+
+R, G = "r", "g"
+
+# D4RL's evaluation start (r) / goal (g) for antmaze-{umaze,medium,large}: the fallback eval maps.
+ANTMAZE_FALLBACK_MAPS: dict[str, list[list]] = {
+    "umaze": [[1, 1, 1, 1, 1], [1, R, 0, 0, 1], [1, 1, 1, 0, 1], [1, G, 0, 0, 1], [1, 1, 1, 1, 1]],
+    "medium": [[1, 1, 1, 1, 1, 1, 1, 1], [1, R, 0, 1, 1, 0, 0, 1], [1, 0, 0, 1, 0, 0, 0, 1],
+               [1, 1, 0, 0, 0, 1, 1, 1], [1, 0, 0, 1, 0, 0, 0, 1], [1, 0, 1, 0, 0, 1, 0, 1],
+               [1, 0, 0, 0, 1, 0, G, 1], [1, 1, 1, 1, 1, 1, 1, 1]],
+    "large": [[1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1], [1, R, 0, 0, 0, 1, 0, 0, 0, 0, 0, 1],
+              [1, 0, 1, 1, 0, 1, 0, 1, 0, 1, 0, 1], [1, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1],
+              [1, 0, 1, 1, 1, 1, 0, 1, 1, 1, 0, 1], [1, 0, 0, 1, 0, 1, 0, 0, 0, 0, 0, 1],
+              [1, 1, 0, 1, 0, 1, 0, 1, 0, 1, 1, 1], [1, 0, 0, 1, 0, 0, 0, 1, 0, G, 0, 1],
+              [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]],
+}
+ANTMAZE_TASKS = {  # task -> (maze, Minari dataset name)
+    "antmaze-umaze": ("umaze", "umaze"),
+    "antmaze-umaze-diverse": ("umaze", "umaze-diverse"),
+    "antmaze-medium-play": ("medium", "medium-play"),
+    "antmaze-medium-diverse": ("medium", "medium-diverse"),
+    "antmaze-large-play": ("large", "large-play"),
+    "antmaze-large-diverse": ("large", "large-diverse"),
+}
+_ANTMAZE_ENV = {"umaze": "AntMaze_UMaze-v4", "medium": "AntMaze_Medium-v4", "large": "AntMaze_Large-v4"}
+
+# D4RL reference scores (random, expert) of the dense returns.
+ADROIT_TASKS = {  # task -> (env id, horizon, D4RL ref min, ref max)
+    "pen-binary": ("AdroitHandPen-v1", 100, 96.262799, 3076.8331017826877),
+    "door-binary": ("AdroitHandDoor-v1", 200, -56.512833, 2880.5693087298737),
+    "relocate-binary": ("AdroitHandRelocate-v1", 200, -6.425911, 4233.877797728884),
+}
+LOCOMOTION_ENVS = {  # env -> (gymnasium id, D4RL ref min, ref max)
+    "halfcheetah": ("HalfCheetah-v5", -280.178953, 12135.0),
+    "hopper": ("Hopper-v5", -20.272305, 3234.3),
+    "walker2d": ("Walker2d-v5", 1.629008, 4592.3),
+}
+LOCOMOTION_DATASETS = ("random", "medium", "medium-replay", "medium-expert")
+_MINARI_LOCOMOTION = {"random": ("simple",), "medium": ("medium",), "medium-replay": None,
+                      "medium-expert": ("medium", "expert")}
+
+POINTMAZE_TASKS = {  # task -> (maze, embedded dataset id)
+    "pointmaze-umaze": ("umaze", "rlpd/pointmaze-umaze-diverse-v0"),
+    "pointmaze-medium": ("medium", "rlpd/pointmaze-medium-diverse-v0"),
+    "pointmaze-large": ("large", "rlpd/pointmaze-large-diverse-v0"),
+    "pointmaze-umaze-expert": ("umaze", "rlpd/pointmaze-umaze-expert-v0"),
+    "pointmaze-medium-expert": ("medium", "rlpd/pointmaze-medium-expert-v0"),
+}
+_POINTMAZE_ENV = {"umaze": "PointMaze_UMaze-v3", "medium": "PointMaze_Medium-v3", "large": "PointMaze_Large-v3"}
+_POINTMAZE_HORIZON = {"umaze": 300, "medium": 600, "large": 800}
+
+
+def _locomotion_names() -> list[str]:
+    return [f"{env}-{ds}" for env in LOCOMOTION_ENVS for ds in LOCOMOTION_DATASETS]
+
+
+def task_names() -> list[str]:
+    """Every registered task name (cheap: no heavy imports)."""
+    return [*ANTMAZE_TASKS, *ADROIT_TASKS, *_locomotion_names(), *POINTMAZE_TASKS]
+
+
+def _registered(name: str) -> Task:
+    from rlpd_cli.envs.task import Task
+
+    if name in ANTMAZE_TASKS:
+        maze, ds = ANTMAZE_TASKS[name]
+        return Task(
+            name=name, domain="antmaze", preset="antmaze", env_id=_ANTMAZE_ENV[maze],
+            horizon=700 if maze == "umaze" else 1000,
+            env_kwargs={"maze_map": ANTMAZE_FALLBACK_MAPS[maze]},
+            dataset_options=((f"D4RL/antmaze/{ds}-v1",),), env_from_dataset=True,
+            env_overrides={"continuing_task": False, "reset_target": False},
+            score="success", ref_min_score=0.0, ref_max_score=1.0, reward_bias=-1.0,
+            notes="eval/online env: the dataset's eval_env_spec, terminating at the goal")
+    if name in ADROIT_TASKS:
+        env_id, horizon, lo, hi = ADROIT_TASKS[name]
+        t = name.split("-")[0]
+        return Task(
+            name=name, domain="adroit", preset="adroit", env_id=env_id, horizon=horizon,
+            dataset_options=((f"D4RL/{t}/human-v2", f"D4RL/{t}/cloned-v2"), (f"D4RL/{t}/human-v2",)),
+            score="binary", d4rl_ref=(lo, hi), reward_bias=-1.0, success_reward=True,
+            notes="human + cloned (BC rollouts) demos; reward success - 1")
+    env, _, ds = name.partition("-")
+    if env in LOCOMOTION_ENVS and ds in LOCOMOTION_DATASETS:
+        env_id, lo, hi = LOCOMOTION_ENVS[env]
+        options: list[tuple[str, ...]] = [(f"d4rl/{env}-{ds}-v2",)]
+        if _MINARI_LOCOMOTION[ds] is not None:
+            options.append(tuple(f"mujoco/{env}/{m}-v0" for m in _MINARI_LOCOMOTION[ds]))
+        return Task(
+            name=name, domain="locomotion", preset="locomotion", env_id=env_id, horizon=1000,
+            dataset_options=tuple(options), score="return", ref_min_score=lo, ref_max_score=hi,
+            notes="D4RL file preferred; Minari fallback is not identical (see registry docstring)")
+    if name in POINTMAZE_TASKS:
+        from rlpd_cli.data.generate import eval_env_kwargs
+
+        maze, dataset_id = POINTMAZE_TASKS[name]
+        kwargs = eval_env_kwargs(maze)
+        kwargs.pop("max_episode_steps")
+        return Task(
+            name=name, domain="pointmaze", preset=None, env_id=_POINTMAZE_ENV[maze],
+            horizon=_POINTMAZE_HORIZON[maze], env_kwargs=kwargs, dataset_options=((dataset_id,),),
+            score="success", ref_min_score=0.0, ref_max_score=1.0, reward_bias=-1.0, embedded=True,
+            notes="embedded: generated on first use")
+    close = difflib.get_close_matches(name, task_names(), n=3, cutoff=0.5)
+    hint = (f"did you mean {', '.join(close)}?" if close else "run `rlpd tasks` to list them") + \
+        " (or give `env:` and `dataset:` for your own task)"
+    raise TaskError(f"unknown task {name!r}", hint=hint)
+
+
+def _custom(entry: TaskEntry) -> Task:
+    import gymnasium as gym
+
+    from rlpd_cli.envs.task import Task
+    from rlpd_cli.envs.wrappers import register_envs
+
+    kwargs: dict[str, Any] = dict(entry.env_kwargs)
+    horizon = kwargs.pop("max_episode_steps", None)
+    if horizon is None:
+        register_envs()
+        try:
+            horizon = gym.spec(entry.env).max_episode_steps
+        except gym.error.Error as exc:
+            raise TaskError(f"task {entry.name}: unknown env {entry.env!r}: {exc}",
+                            hint="use a gymnasium env id, e.g. HalfCheetah-v5") from None
+    return Task(
+        name=entry.name, domain="custom", preset=None, env_id=entry.env, horizon=int(horizon or 1000),
+        env_kwargs=kwargs, dataset_options=((entry.dataset,),) if entry.dataset else (),
+        score="return", ref_min_score=entry.ref_min_score, ref_max_score=entry.ref_max_score,
+        reward_scale=entry.reward_scale, reward_bias=entry.reward_bias)
+
+
+def get_task(entry: TaskEntry | str) -> Task:
+    """A registered task by name, or a custom task from a TaskEntry with `env:` (and usually `dataset:`).
+
+    For a registered name, a TaskEntry may still override: `dataset` (replaces the task's data), `env_kwargs`
+    (merged), reference scores, and reward_scale/bias, which compose on top of the task's own transform:
+    r' = scale_entry * (scale_task * r + bias_task) + bias_entry.
+    """
+    import dataclasses
+
+    if isinstance(entry, str):
+        return _registered(entry)
+    if entry.is_custom:
+        return _custom(entry)
+    task = _registered(entry.name)
+    changes: dict[str, Any] = {}
+    if entry.dataset:
+        changes["dataset_options"] = ((entry.dataset,),)
+        changes["embedded"] = False
+    if entry.env_kwargs:
+        changes["env_kwargs"] = {**task.env_kwargs, **entry.env_kwargs}
+    if entry.ref_min_score is not None:
+        changes["ref_min_score"] = entry.ref_min_score
+    if entry.ref_max_score is not None:
+        changes["ref_max_score"] = entry.ref_max_score
+    if entry.reward_scale != 1.0 or entry.reward_bias != 0.0:
+        changes["reward_scale"] = entry.reward_scale * task.reward_scale
+        changes["reward_bias"] = entry.reward_scale * task.reward_bias + entry.reward_bias
+    return dataclasses.replace(task, **changes) if changes else task
+
+
+def known_dataset_refs() -> list[str]:
+    """Every dataset reference any registered task may use."""
+    refs: list[str] = []
+    for name in task_names():
+        for option in _registered(name).dataset_options:
+            refs += option
+    return list(dict.fromkeys(refs))
+
+
+def list_tasks() -> list[dict]:
+    """Rows for `rlpd tasks`: name, domain, dataset, available, preset, horizon, env, notes."""
+    rows = []
+    for name in task_names():
+        task = _registered(name)
+        rows.append({
+            "name": name, "domain": task.domain, "dataset": task.dataset, "available": task.dataset_available,
+            "preset": task.preset, "horizon": task.horizon, "env": task.env_id, "embedded": task.embedded,
+            "notes": task.notes,
+        })
+    return rows

@@ -1,0 +1,247 @@
+"""A Task: everything the trainer needs to know about one benchmark task.
+
+Built by `registry.get_task`. Import-light on purpose (gymnasium, minari and the dataset layer are imported
+inside methods), because the registry is read while validating suite YAML.
+
+Caching: a Task memoizes its resolved env spec, its obs/act dims and its evaluation envs in a private dict
+(`_cache`), so repeated `evaluate` calls reuse the same envs; call `close()` to release them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rlpd_cli.errors import DatasetError
+
+Policy = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True, eq=False)
+class Task:
+    """One task. Scores are on a 0-100 scale; see `evaluate`."""
+
+    name: str
+    domain: str  # antmaze | adroit | locomotion | pointmaze | custom
+    preset: str | None  # a key of specs.DOMAIN_PRESETS, or None
+    env_id: str
+    horizon: int
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    # Ways to get the offline data, in order of preference; each is a tuple of references concatenated
+    # (store.py explains references). The first one that is entirely local is used.
+    dataset_options: tuple[tuple[str, ...], ...] = ()
+    # Take the evaluation/online env from the dataset's eval_env_spec (AntMaze), with `env_overrides` on top.
+    env_from_dataset: bool = False
+    env_overrides: dict[str, Any] = field(default_factory=dict)
+    # success: % episodes with info['success']; binary: % of timesteps solved; return: D4RL-style
+    # 100 (R - ref_min) / (ref_max - ref_min), NaN without reference scores.
+    score: str = "return"
+    ref_min_score: float | None = None
+    ref_max_score: float | None = None
+    # D4RL's dense-return references for binary Adroit, reported as the extra eval key `d4rl_score`.
+    d4rl_ref: tuple[float, float] | None = None
+    # Training reward r' = reward_scale * r + reward_bias (online and offline, never evaluation returns).
+    reward_scale: float = 1.0
+    reward_bias: float = 0.0
+    # Binary Adroit: the env reward (and the dataset reward) is info['success'] as 0/1.
+    success_reward: bool = False
+    embedded: bool = False
+    notes: str = ""
+    _cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    # ----------------------------------------------------------------------------------------------------
+    # Datasets
+    # ----------------------------------------------------------------------------------------------------
+
+    def _local_option(self) -> tuple[str, ...] | None:
+        from rlpd_cli.data.store import resolve
+
+        return next((opt for opt in self.dataset_options if all(resolve(r) is not None for r in opt)), None)
+
+    @property
+    def dataset_refs(self) -> tuple[str, ...]:
+        """The references used: the first fully local option, else the preferred one."""
+        if not self.dataset_options:
+            return ()
+        return self._local_option() or self.dataset_options[0]
+
+    @property
+    def dataset(self) -> str | None:
+        refs = self.dataset_refs
+        return " + ".join(refs) if refs else None
+
+    @property
+    def dataset_available(self) -> bool:
+        return bool(self.dataset_options) and self._local_option() is not None
+
+    def _missing(self) -> DatasetError:
+        from rlpd_cli.data.store import missing_error
+
+        return missing_error(self.dataset_options[0], f"task {self.name}", self.dataset_options)
+
+    def ensure_dataset(self, progress: Callable[[int, int], None] | None = None, download: bool = False) -> None:
+        """Make the dataset local: generate embedded ones; with `download`, fetch Minari ids; else raise."""
+        if not self.dataset_options or self._local_option() is not None:
+            return
+        from rlpd_cli.data.store import download_dataset, generate_dataset, resolve
+
+        refs = self.dataset_options[0]
+        if self.embedded:
+            for ref in refs:
+                generate_dataset(ref, progress=progress)
+            return
+        if not download:
+            raise self._missing()
+        for ref in refs:
+            if resolve(ref) is None:
+                download_dataset(ref)
+
+    def train_reward(self, rewards: np.ndarray) -> np.ndarray:
+        """r' = reward_scale * r + reward_bias (AntMaze, PointMaze, binary Adroit: r - 1)."""
+        return (self.reward_scale * np.asarray(rewards, np.float32) + self.reward_bias).astype(np.float32)
+
+    def load_dataset(self):
+        """The offline data as OfflineData, with `train_reward` applied and masks = 1 - terminations."""
+        from rlpd_cli.data.offline import OfflineData
+        from rlpd_cli.data.store import load_raw
+
+        if not self.dataset_options:
+            raise DatasetError(f"task {self.name} has no offline dataset",
+                               hint="give `dataset:` for this task, or set agent.offline_ratio: 0")
+        refs = self._local_option()
+        if refs is None:
+            raise self._missing()
+        label = f"task {self.name} ({' + '.join(refs)})"
+        raw = load_raw(refs, label)
+        self._check_shapes(raw, refs)
+        actions = raw.actions
+        low, high = self._cache["action_bounds"]
+        if not (np.all(low == -1.0) and np.all(high == 1.0)):
+            # The env's actions are rescaled to [-1, 1] (UnitActions); the dataset's must be too.
+            actions = (2.0 * (np.asarray(actions, np.float64) - low) / (high - low) - 1.0).astype(np.float32)
+        raw = type(raw)(raw.observations, actions, raw.rewards, raw.terminals, raw.episode_lengths, raw.success)
+        return OfflineData.from_raw(raw, reward_fn=self.train_reward, use_success=self.success_reward,
+                                    source=" + ".join(refs))
+
+    def _check_shapes(self, raw, refs) -> None:
+        obs_dim, act_dim = self.obs_dim, self.act_dim
+        got_obs, got_act = raw.observations.shape[1], raw.actions.shape[1]
+        if (got_obs, got_act) != (obs_dim, act_dim):
+            raise DatasetError(
+                f"task {self.name}: dataset {' + '.join(refs)} has observations of dim {got_obs} and actions of "
+                f"dim {got_act}, but env {self.env_id} gives {obs_dim} and {act_dim}",
+                hint="the dataset was recorded in another env (or env version); give the env it came from")
+
+    # ----------------------------------------------------------------------------------------------------
+    # Envs
+    # ----------------------------------------------------------------------------------------------------
+
+    def _env_spec(self) -> tuple[str, dict[str, Any]]:
+        """(env id, gym.make kwargs) of the online/evaluation env."""
+        if "env_spec" in self._cache:
+            return self._cache["env_spec"]
+        env_id, kwargs = self.env_id, dict(self.env_kwargs)
+        if self.env_from_dataset and self.dataset_options:
+            from rlpd_cli.data.store import read_metadata
+
+            meta = read_metadata(self.dataset_refs[0])
+            spec_json = (meta or {}).get("eval_env_spec")
+            if spec_json:
+                spec = json.loads(spec_json) if isinstance(spec_json, str) else spec_json
+                env_id = spec["id"]
+                kwargs = {k: v for k, v in (spec.get("kwargs") or {}).items() if k != "render_mode"}
+                self._cache["env_source"] = f"eval_env_spec of {self.dataset_refs[0]}"
+            else:
+                self._cache["env_source"] = "documented fallback (dataset not local or without eval_env_spec)"
+        kwargs.update(self.env_overrides)
+        kwargs.pop("max_episode_steps", None)
+        self._cache["env_spec"] = (env_id, kwargs)
+        return env_id, kwargs
+
+    def make_env(self, seed: int, *, eval: bool = False):
+        """A seeded env: flat float32 obs, actions in [-1, 1], TimeLimit at `horizon`.
+
+        Online and evaluation envs are the same env (for AntMaze / PointMaze: the fixed start/goal
+        evaluation env, as in D4RL); `eval` is accepted for symmetry. The env has been reset once with
+        `seed` (and its action space seeded), so later `reset()` calls continue that random stream.
+        """
+        from rlpd_cli.envs.wrappers import SuccessReward, make_quiet, standard_env
+
+        env_id, kwargs = self._env_spec()
+        env = make_quiet(env_id, max_episode_steps=self.horizon, **kwargs)
+        if "action_bounds" not in self._cache:
+            self._cache["action_bounds"] = (env.action_space.low.astype(np.float64),
+                                            env.action_space.high.astype(np.float64))
+        if self.success_reward:
+            env = SuccessReward(env)
+        env = standard_env(env)
+        env.reset(seed=int(seed))
+        env.action_space.seed(int(seed))
+        return env
+
+    def _probe(self) -> None:
+        if "obs_dim" not in self._cache:
+            env = self.make_env(0)
+            self._cache["obs_dim"] = int(env.observation_space.shape[0])
+            self._cache["act_dim"] = int(env.action_space.shape[0])
+            env.close()
+
+    @property
+    def obs_dim(self) -> int:
+        self._probe()
+        return self._cache["obs_dim"]
+
+    @property
+    def act_dim(self) -> int:
+        self._probe()
+        return self._cache["act_dim"]
+
+    # ----------------------------------------------------------------------------------------------------
+    # Evaluation
+    # ----------------------------------------------------------------------------------------------------
+
+    def evaluate(self, policy: Policy, episodes: int, seed: int, num_envs: int = 10) -> dict[str, float]:
+        """Run `episodes` episodes, `num_envs` at a time in lockstep (policy gets [n, obs_dim] batches).
+
+        Returns episode_return (mean raw env return), normalized_score (0-100, the task's metric),
+        success_rate (0-1, NaN where undefined), episode_length (mean), and for binary Adroit d4rl_score.
+        Deterministic for a seed and a deterministic policy. The envs are cached on the Task.
+        """
+        from rlpd_cli.envs.evaluation import run_episodes
+
+        envs = self._cache.setdefault("eval_envs", [])
+        want = max(1, min(num_envs, episodes))
+        while len(envs) < want:
+            envs.append(self.make_env(len(envs), eval=True))
+        stats = run_episodes(envs[:want], policy, episodes, seed)
+        mean_return = float(stats.returns.mean())
+        out = {
+            "episode_return": mean_return,
+            "normalized_score": self.normalize(mean_return) if self.score == "return" else math.nan,
+            "success_rate": float(stats.successes.mean()) if stats.has_success else math.nan,
+            "episode_length": float(stats.lengths.mean()),
+        }
+        if self.score == "success":
+            out["normalized_score"] = 100.0 * float(stats.successes.mean())
+        elif self.score == "binary":
+            # Return of the 0/1 success reward = solved steps; = (binary return + H) / H of success - 1.
+            out["normalized_score"] = 100.0 * mean_return / self.horizon
+            if self.d4rl_ref is not None:
+                lo, hi = self.d4rl_ref
+                out["d4rl_score"] = 100.0 * (float(np.nanmean(stats.dense_returns)) - lo) / (hi - lo)
+        return out
+
+    def normalize(self, episode_return: float) -> float:
+        """D4RL-style 100 (R - ref_min) / (ref_max - ref_min); NaN without reference scores."""
+        if self.ref_min_score is None or self.ref_max_score is None or self.ref_max_score == self.ref_min_score:
+            return math.nan
+        return 100.0 * (episode_return - self.ref_min_score) / (self.ref_max_score - self.ref_min_score)
+
+    def close(self) -> None:
+        for env in self._cache.pop("eval_envs", []):
+            env.close()
