@@ -70,6 +70,11 @@ class EmbeddedDataset:
     def name(self) -> str:
         return self.dataset_id.split("/", 1)[1].rsplit("-v", 1)[0]
 
+    @property
+    def task(self) -> str:
+        """The registered task that trains on it (pointmaze-umaze-diverse -> pointmaze-umaze)."""
+        return self.name.removesuffix("-diverse")
+
 
 EMBEDDED: dict[str, EmbeddedDataset] = {d.dataset_id: d for d in (
     # Sizes keep first-use generation to seconds on one core (~20k env steps/s).
@@ -82,10 +87,11 @@ EMBEDDED: dict[str, EmbeddedDataset] = {d.dataset_id: d for d in (
 
 
 def find_embedded(name: str) -> EmbeddedDataset | None:
-    """By dataset id ('rlpd/pointmaze-umaze-diverse-v0') or short name ('pointmaze-umaze-diverse')."""
+    """By dataset id ('rlpd/pointmaze-umaze-diverse-v0'), short name ('pointmaze-umaze-diverse') or the
+    name of the task that uses it ('pointmaze-umaze')."""
     if name in EMBEDDED:
         return EMBEDDED[name]
-    return next((d for d in EMBEDDED.values() if d.name == name), None)
+    return next((d for d in EMBEDDED.values() if name in (d.name, d.task)), None)
 
 
 def plain_map(maze_map: list[list]) -> list[list]:

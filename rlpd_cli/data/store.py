@@ -77,7 +77,7 @@ def fetch_command(ref: str) -> str:
     """What a user runs to get `ref` onto this machine."""
     emb = find_embedded(ref)
     if emb is not None:
-        return f"`rlpd data generate {emb.name}`"
+        return f"`rlpd data generate {emb.task}`"
     if ref.startswith("d4rl/"):
         stem = ref.split("/", 1)[1]
         return (f"put the original D4RL file {stem}.hdf5 into $D4RL_DATASET_DIR, or "
