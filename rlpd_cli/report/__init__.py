@@ -1,0 +1,111 @@
+"""`rlpd report`: run directories -> tidy data, summary tables and figures.
+
+    collect.py   run dirs -> one tidy DataFrame (which runs count, and why)
+    curves.py    seeds aligned on evaluation steps, task and domain curves
+    stats.py     IQM, median, mean, optimality gap, stratified bootstrap, PoI, performance profiles
+    summary.py   the summary table (per task, per domain, all tasks)
+    tables.py    summary.csv / .md / .tex and the terminal table
+    plots.py     curves, ablation panels, aggregate intervals, profiles, PoI, Q-values
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+from rich.console import Console
+
+from rlpd_cli.errors import RlpdError
+from rlpd_cli.report import tables
+from rlpd_cli.report.collect import collect
+from rlpd_cli.report.plots import Plotter
+from rlpd_cli.report.summary import Scores, summarize
+
+FORMATS = ("png", "svg", "pdf")
+
+
+@dataclass
+class ReportResult:
+    out: Path
+    files: list[Path] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    data: pd.DataFrame = field(default_factory=pd.DataFrame)      # tidy: one row per evaluation of a run
+    summary: pd.DataFrame = field(default_factory=pd.DataFrame)   # what summary.csv holds
+    factors: list[str] = field(default_factory=list)              # factor columns found in run.json files
+
+
+def build_report(results_dir: Path, out: Path | None = None, formats: Sequence[str] = ("png",),
+                 reference: str = "rlpd", console: Console | None = None, threshold: float = 50.0,
+                 include_diverged: bool = False, seed: int = 0) -> ReportResult:
+    """Collect every run dir below results_dir and write summary tables and figures to out.
+
+    out defaults to results_dir/report. Raises RlpdError for a missing or empty results_dir or an
+    unknown format; everything else that is wrong with the input becomes a warning in the result.
+    """
+    results_dir = Path(results_dir)
+    formats = _check_formats(formats)
+    collected = collect(results_dir, include_diverged=include_diverged)
+    out = Path(out) if out is not None else results_dir / "report"
+    out.mkdir(parents=True, exist_ok=True)
+    result = ReportResult(out=out, warnings=list(collected.warnings), data=collected.evals,
+                          factors=collected.factors)
+    scores = Scores.build(collected)
+    ref: str | None = reference
+    if reference not in scores.variants:
+        if scores.variants:
+            result.warnings.append(f"reference variant {reference!r} not among the runs "
+                                   f"({', '.join(scores.variants)}): no probability of improvement; "
+                                   "pick one with --reference")
+        ref = None
+    singles = sorted({f"{t}/{v}" for (t, v), runs in scores.runs.items() if len(runs) == 1})
+    if singles:
+        result.warnings.append(f"one seed only (no CI) for: {', '.join(singles[:10])}"
+                               + (f" and {len(singles) - 10} more" if len(singles) > 10 else ""))
+    result.summary = summarize(scores, ref, threshold=threshold, seed=seed)
+
+    files = [tables.write_csv(result.summary, out / "summary.csv")]
+    display = tables.display_frame(result.summary, ref, threshold)
+    notes = _notes(result.summary, ref, threshold)
+    files.append(tables.write_markdown(display, notes + [f"warning: {w}" for w in result.warnings],
+                                       out / "summary.md"))
+    files.append(tables.write_latex(display, result.summary["scope"], " ".join(notes), out / "summary.tex"))
+    files.append(_write_tidy(result.data, out / "data.csv"))
+    files += Plotter(scores, out, formats, ref, seed=seed).all(collected.factors)
+    result.files = files
+    if console is not None:
+        tables.print_report(console, result.summary, ref, files, result.warnings)
+    return result
+
+
+def _check_formats(formats: Sequence[str]) -> tuple[str, ...]:
+    if isinstance(formats, str):
+        formats = [f for f in formats.split(",") if f.strip()]
+    cleaned = tuple(dict.fromkeys(f.strip().lower().lstrip(".") for f in formats))
+    bad = [f for f in cleaned if f not in FORMATS]
+    if bad or not cleaned:
+        raise RlpdError(f"unknown figure format(s): {', '.join(bad) or '(none)'}",
+                        hint=f"use a comma-separated subset of {','.join(FORMATS)}")
+    return cleaned
+
+
+def _notes(summary: pd.DataFrame, ref: str | None, threshold: float) -> list[str]:
+    notes = ["Final score: each run's last evaluation (normalized score, %); mean ± sample std over seeds.",
+             "IQM: 25% trimmed mean with a 95% stratified-bootstrap percentile CI (2000 resamples).",
+             "@25/50/100%: seed-mean score at that fraction of the task's common step budget (budget column).",
+             f"Steps to {threshold:g}: first evaluation step at which the seed-mean curve reaches {threshold:g}."]
+    if ref is not None:
+        notes.append(f"P(> {ref}): probability that a run of the variant beats a run of {ref} (ties 1/2), "
+                     "averaged over tasks.")
+    if (summary["running"] > 0).any():
+        notes.append("Runs still in progress count with their latest evaluation.")
+    return notes
+
+
+def _write_tidy(data: pd.DataFrame, path: Path) -> Path:
+    data.drop(columns=["run_id_key"], errors="ignore").to_csv(path, index=False, float_format="%.6g")
+    return path
+
+
+__all__ = ["FORMATS", "ReportResult", "build_report"]

@@ -1,0 +1,314 @@
+"""Run directories -> one tidy DataFrame (one row per evaluation of a run), plus the train-log Q-values.
+
+Which runs enter the statistics, and why:
+
+* `done` runs, and runs still in progress (`running`, `queued`, `interrupted`) with at least one
+  evaluation: included, with `in_progress` set so tables and plots can say so;
+* `failed` and `diverged` runs: left out and named in the warnings. A diverged run's last score is
+  usually the score just before its Q-values blew up, so including it would report a number the run
+  never kept; leaving it out is the opposite bias, so the summary counts them (`excluded`) next to the
+  scores and `include_diverged=True` puts them back with their last evaluation;
+* several configs (run-id hashes without the seed) under one (task, variant): only the config updated
+  most recently is kept, and a warning names the configs left out;
+* an unreadable run.json, eval.csv or train.csv: that file is skipped, named in the warnings, and the
+  rest of the report goes on.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import warnings as pywarnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from rlpd_cli.errors import RlpdError
+from rlpd_cli.results import EVAL_CSV, TRAIN_CSV, RunDir, find_run_dirs
+
+IN_PROGRESS = ("running", "queued", "interrupted")
+EXCLUDED = ("failed", "diverged")
+EVAL_VALUES = ["normalized_score", "episode_return", "success_rate", "episode_length"]
+TRAIN_VALUES = ["q_max", "q_mean", "critic_loss"]
+CORE_COLUMNS = ["suite", "task", "domain", "variant", "seed", "run_id", "config_id", "state", "in_progress",
+                "step", "score", *EVAL_VALUES, *TRAIN_VALUES]
+
+# Task-name prefixes -> domain, for run.json files that do not carry a domain.
+_DOMAIN_PREFIXES = [
+    ("antmaze", "antmaze"), ("pointmaze", "pointmaze"),
+    ("pen", "adroit"), ("door", "adroit"), ("relocate", "adroit"), ("hammer", "adroit"),
+    ("halfcheetah", "locomotion"), ("hopper", "locomotion"), ("walker2d", "locomotion"), ("ant-", "locomotion"),
+    ("humanoid", "locomotion"), ("vd4rl", "dmc_pixels"),
+]
+_HINT = "run `rlpd run suites/quickstart.yaml` first, or point at the folder it wrote (default results/)"
+
+
+@dataclass
+class Collected:
+    evals: pd.DataFrame                     # tidy: CORE_COLUMNS + one column per factor
+    train: pd.DataFrame                     # train.csv rows of the kept configs, failed/diverged runs too
+    runs: pd.DataFrame                      # one row per run dir seen, with its state and whether it was used
+    factors: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+
+def domain_of(task: str, spec: dict[str, Any]) -> str:
+    """Domain from run.json when it says, else from the task name, else from the agent's preset."""
+    for where in (spec, spec.get("task") or {}):
+        if isinstance(where, dict) and isinstance(where.get("domain"), str):
+            return where["domain"]
+    name = task.lower()
+    for prefix, domain in _DOMAIN_PREFIXES:
+        if name.startswith(prefix):
+            return domain
+    preset = (spec.get("agent") or {}).get("preset")
+    return preset if isinstance(preset, str) else "other"
+
+
+def config_id(spec: dict[str, Any]) -> str:
+    """A run id without the seed: runs sharing it are seeds of one config."""
+    task = {k: v for k, v in (spec.get("task") or {}).items() if k not in ("agent", "budget")}
+    blob = json.dumps({"task": task, "agent": spec.get("agent"), "budget": spec.get("budget")},
+                      sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+def collect(results_dir: Path, include_diverged: bool = False) -> Collected:
+    results_dir = Path(results_dir)
+    if not results_dir.exists():
+        raise RlpdError(f"{results_dir}: no such directory", hint=_HINT)
+    if not results_dir.is_dir():
+        raise RlpdError(f"{results_dir}: not a directory", hint=_HINT)
+    warnings: list[str] = []
+    metas, eval_frames, train_frames = [], [], []
+    for run in find_run_dirs(results_dir):
+        rel = _rel(run.path, results_dir)
+        meta = _read_meta(run, rel, warnings)
+        if meta is None:
+            continue
+        metas.append(meta)
+        ev = _read_csv(run.path / EVAL_CSV, rel, warnings, required=meta["state"] == "done")
+        if ev is not None and len(ev):
+            eval_frames.append((meta, ev))
+        tr = _read_csv(run.path / TRAIN_CSV, rel, warnings, required=False)
+        if tr is not None and len(tr):
+            train_frames.append((meta, tr))
+    if not metas:
+        raise RlpdError(f"{results_dir}: no run directories (folders with a run.json) below it", hint=_HINT)
+    _infer_levels(metas, warnings)
+    runs = pd.DataFrame(metas)
+    runs["has_evals"] = runs["run_id_key"].isin({m["run_id_key"] for m, _ in eval_frames})
+    keep = _choose_configs(runs, warnings)
+    runs["used"] = keep & runs["has_evals"]
+    _warn_states(runs, warnings, include_diverged)
+    if include_diverged:
+        runs["used"] &= runs["state"] != "failed"
+    else:
+        runs["used"] &= ~runs["state"].isin(EXCLUDED)
+    used_keys = set(runs.loc[runs["used"], "run_id_key"])
+    factors = sorted({f for m in metas for f in m["factors"]})
+    evals = _tidy(eval_frames, used_keys, factors, EVAL_VALUES)
+    # The Q-value plot also shows failed and diverged runs: divergence is what it is there to show.
+    train = _tidy(train_frames, set(runs.loc[keep, "run_id_key"]), [], TRAIN_VALUES)
+    evals = _attach_q(evals, train)
+    evals = _fallback_scores(evals, warnings)
+    if evals.empty:
+        warnings.append("no evaluations yet in any usable run: the report has tables of counts only")
+    return Collected(evals=evals, train=train, runs=runs, factors=factors, warnings=warnings)
+
+
+def _rel(path: Path, root: Path) -> str:
+    try:
+        return str(path.relative_to(root)) or "."
+    except ValueError:
+        return str(path)
+
+
+def _read_meta(run: RunDir, rel: str, warnings: list[str]) -> dict[str, Any] | None:
+    try:
+        spec = run.read_spec_dict()
+        task = spec["task"]["name"]
+        variant, seed = str(spec["variant"]), int(spec["seed"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        warnings.append(f"{rel}/run.json: unreadable ({type(exc).__name__}: {exc}); run skipped")
+        return None
+    status = run.read_status()
+    state = str(status.get("state", "queued"))
+    updated = status.get("updated_at")
+    if not isinstance(updated, int | float):
+        updated = (run.path / "run.json").stat().st_mtime
+    factors = spec.get("factors") or {}
+    return {
+        "suite": str(spec.get("suite", "")), "task": task, "domain": domain_of(task, spec), "variant": variant,
+        "seed": seed, "run_id": str(spec.get("run_id", "")), "config_id": config_id(spec), "state": state,
+        "in_progress": state in IN_PROGRESS, "status_step": status.get("step"), "error": status.get("error"),
+        "updated_at": float(updated), "path": rel, "run_id_key": rel,
+        "factors": {factor_column(str(k)): str(v) for k, v in factors.items()} if isinstance(factors, dict) else {},
+        "agent": spec.get("agent") if isinstance(spec.get("agent"), dict) else {},
+    }
+
+
+def _infer_levels(metas: list[dict[str, Any]], warnings: list[str]) -> None:
+    """A run without a level for a factor that its suite ablates gets the level its agent config matches.
+
+    So the suite's baseline (e.g. variant `rlpd`, which has critic_layer_norm true) shows up as
+    `layernorm=on` in the ablation figure. Only registry factors, only within a suite, only on an exact
+    and unique match of the level's fields.
+    """
+    from rlpd_cli.ablations import FACTORS
+
+    ablated: dict[str, set[str]] = {}
+    for m in metas:
+        for f in m["factors"]:
+            ablated.setdefault(m["suite"], set()).add(f)
+    inferred: dict[tuple[str, str, str], int] = {}
+    for m in metas:
+        for f in ablated.get(m["suite"], ()):
+            if f in m["factors"] or f not in FACTORS:
+                continue
+            hits = [lv for lv, fields in FACTORS[f].levels.items()
+                    if all(m["agent"].get(k) == v for k, v in fields.items())]
+            if len(hits) == 1:
+                m["factors"][f] = hits[0]
+                key = (f, m["variant"], hits[0])
+                inferred[key] = inferred.get(key, 0) + 1
+    for (f, variant, level), n in sorted(inferred.items()):
+        warnings.append(f"{f}: variant {variant!r} has no recorded level; its agent config matches "
+                        f"{f}={level} ({n} run(s)), so it is drawn as that level")
+
+
+def factor_column(name: str) -> str:
+    """A factor's column in the tidy frame: its name, unless that clashes with a core column."""
+    return f"factor_{name}" if name in CORE_COLUMNS or name in ("run_id_key", "score_kind") else name
+
+
+def _read_csv(path: Path, rel: str, warnings: list[str], required: bool) -> pd.DataFrame | None:
+    name = path.name
+    if not path.exists():
+        if required:
+            warnings.append(f"{rel}/{name}: missing although the run is done")
+        return None
+    try:
+        df = pd.read_csv(path)
+    except pd.errors.EmptyDataError:
+        return None
+    except (pd.errors.ParserError, UnicodeDecodeError, ValueError):
+        try:
+            with pywarnings.catch_warnings():
+                pywarnings.simplefilter("ignore")
+                df = pd.read_csv(path, on_bad_lines="skip", encoding_errors="replace")
+        except Exception as exc:  # noqa: BLE001 - any unreadable file is skipped, never fatal
+            warnings.append(f"{rel}/{name}: unreadable ({type(exc).__name__}); skipped")
+            return None
+        if "step" in df.columns:
+            warnings.append(f"{rel}/{name}: malformed lines skipped")
+    if "step" not in df.columns:
+        warnings.append(f"{rel}/{name}: corrupted (no 'step' column); skipped")
+        return None
+    bad = 0
+    for col in df.columns:
+        if df[col].dtype == object or str(df[col].dtype).startswith("str"):
+            coerced = pd.to_numeric(df[col], errors="coerce")
+            bad += int(coerced.isna().sum() - df[col].isna().sum())
+            df[col] = coerced
+    df = df[np.isfinite(df["step"])]
+    if bad:
+        warnings.append(f"{rel}/{name}: {bad} non-numeric value(s) read as missing")
+    return df
+
+
+def _choose_configs(runs: pd.DataFrame, warnings: list[str]) -> pd.Series:
+    """Keep, per (task, variant), the config updated most recently; duplicates of a run id once."""
+    keep = pd.Series(True, index=runs.index)
+    for (task, variant), group in runs.groupby(["task", "variant"], sort=True):
+        configs = group.groupby("config_id")["updated_at"].max().sort_values(ascending=False)
+        if len(configs) > 1:
+            chosen = configs.index[0]
+            dropped = [f"{c} ({int((group['config_id'] == c).sum())} runs)" for c in configs.index[1:]]
+            kept_n = int((group["config_id"] == chosen).sum())
+            warnings.append(
+                f"{task}/{variant}: {len(configs)} configs; kept the most recently updated, {chosen} "
+                f"({kept_n} runs), left out {', '.join(dropped)} (report a narrower folder to see them)")
+            keep[group.index[group["config_id"] != chosen]] = False
+        same = group[keep[group.index]].sort_values("updated_at", ascending=False)
+        dup = same.duplicated(subset=["run_id", "seed"], keep="first")
+        keep[dup.index[dup]] = False
+    return keep
+
+
+def _warn_states(runs: pd.DataFrame, warnings: list[str], include_diverged: bool) -> None:
+    for state in EXCLUDED:
+        rows = runs[runs["state"] == state]
+        if rows.empty:
+            continue
+        back = state == "diverged" and include_diverged
+        names = [f"{r.path}" + (f" ({r.error.strip().splitlines()[-1][:80]})" if _text(r.error) else "")
+                 for r in rows.itertuples()]
+        more = f" and {len(names) - 10} more" if len(names) > 10 else ""
+        what = "included with their last evaluation" if back else "left out of the statistics"
+        warnings.append(f"{len(rows)} {state} run(s) {what}: {'; '.join(names[:10])}{more}")
+    waiting = runs[runs["in_progress"] & ~runs["has_evals"]]
+    if len(waiting):
+        warnings.append(f"{len(waiting)} run(s) not evaluated yet (queued or just started): not in the report")
+    live = runs[runs["in_progress"] & runs["has_evals"]]
+    if len(live):
+        warnings.append(f"{len(live)} run(s) still in progress: included up to their last evaluation (marked)")
+
+
+def _text(x: Any) -> bool:
+    return isinstance(x, str) and bool(x.strip())
+
+
+def _tidy(frames: list[tuple[dict[str, Any], pd.DataFrame]], used: set[str], factors: list[str],
+          values: list[str]) -> pd.DataFrame:
+    parts = []
+    for meta, df in frames:
+        if meta["run_id_key"] not in used:
+            continue
+        cols = {"step": df["step"].to_numpy(dtype=float)}
+        for v in values:
+            cols[v] = df[v].to_numpy(dtype=float) if v in df.columns else np.full(len(df), np.nan)
+        part = pd.DataFrame(cols)
+        for k in ("suite", "task", "domain", "variant", "seed", "run_id", "config_id", "state", "in_progress",
+                  "run_id_key"):
+            part[k] = meta[k]
+        for f in factors:
+            part[f] = meta["factors"].get(f)
+        parts.append(part)
+    if not parts:
+        base = ["suite", "task", "domain", "variant", "seed", "run_id", "config_id", "state", "in_progress",
+                "run_id_key", "step", *values, *factors]
+        return pd.DataFrame({c: pd.Series(dtype=float) for c in base})
+    out = pd.concat(parts, ignore_index=True)
+    return out.sort_values(["task", "variant", "seed", "step"], kind="stable").reset_index(drop=True)
+
+
+def _attach_q(evals: pd.DataFrame, train: pd.DataFrame) -> pd.DataFrame:
+    """q_max etc. of the last train row at or before each evaluation (NaN when there is none)."""
+    if evals.empty or train.empty:
+        for v in TRAIN_VALUES:
+            evals[v] = np.nan
+        return evals
+    left = evals.sort_values("step", kind="stable")
+    right = train.loc[train["run_id_key"].isin(set(evals["run_id_key"])), ["run_id_key", "step", *TRAIN_VALUES]]
+    right = right.sort_values("step", kind="stable")
+    merged = pd.merge_asof(left, right, on="step", by="run_id_key", direction="backward")
+    return merged.sort_values(["task", "variant", "seed", "step"], kind="stable").reset_index(drop=True)
+
+
+def _fallback_scores(evals: pd.DataFrame, warnings: list[str]) -> pd.DataFrame:
+    """`score` is the normalized score (%); a task without one falls back to the raw return (and says so)."""
+    evals["score"] = evals["normalized_score"] if "normalized_score" in evals else np.nan
+    evals["score_kind"] = "normalized"
+    for task, group in evals.groupby("task", sort=True):
+        if group["normalized_score"].notna().any():
+            continue
+        idx = group.index
+        evals.loc[idx, "score"] = group["episode_return"]
+        evals.loc[idx, "score_kind"] = "return"
+        warnings.append(f"{task}: no normalized_score logged; using episode_return for it "
+                        "(left out of cross-task aggregates)")
+    return evals

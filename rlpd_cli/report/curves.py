@@ -1,0 +1,113 @@
+"""Learning curves: seeds aligned on evaluation steps.
+
+Seeds of one task are put on the union of their evaluation steps by linear interpolation between a
+seed's own evaluations, and never past its first or last one (NaN there), so a run in progress or on a
+coarser grid never contributes a made-up tail. A curve point is the mean (and sample std) over the seeds
+that have data there; `count` says how many, and plots draw the part where not every seed has data as a
+dashed line.
+
+A domain curve follows the paper's aggregate plots (Fig. 4: "1 std shaded" over seeds): each seed number
+is averaged over the domain's tasks (on the union grid), and the mean and std are taken over seed numbers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+# One run's evaluations: (steps, scores), steps ascending.
+Run = tuple[np.ndarray, np.ndarray]
+
+
+@dataclass(frozen=True)
+class Curve:
+    steps: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+    count: np.ndarray   # seeds with data at each step
+    n: int              # seeds in total
+
+    @property
+    def empty(self) -> bool:
+        return self.steps.size == 0 or not np.isfinite(self.mean).any()
+
+
+def runs_of(df: pd.DataFrame, value: str = "score") -> dict[str, Run]:
+    """run key -> (steps, values), sorted by step, rows with a missing value dropped."""
+    out: dict[str, Run] = {}
+    if df.empty:
+        return out
+    steps = df["step"].to_numpy(dtype=float)
+    vals = df[value].to_numpy(dtype=float)
+    keys = df["run_id_key"].to_numpy()
+    order = np.lexsort((steps, keys))
+    keys, steps, vals = keys[order], steps[order], vals[order]
+    bounds = np.flatnonzero(keys[1:] != keys[:-1]) + 1
+    for k, s, v in zip(np.split(keys, bounds), np.split(steps, bounds), np.split(vals, bounds), strict=True):
+        ok = np.isfinite(v)
+        if ok.any():
+            s, v = s[ok], v[ok]
+            # A resumed run may log a step twice; keep the last value logged for it.
+            last = np.r_[s[1:] != s[:-1], True]
+            out[str(k[0])] = (s[last], v[last])
+    return out
+
+
+def align(runs: list[Run], grid: np.ndarray) -> np.ndarray:
+    """(n_runs, len(grid)): each run interpolated onto grid, NaN outside [first, last] evaluation."""
+    out = np.full((len(runs), grid.size), np.nan)
+    for i, (s, v) in enumerate(runs):
+        inside = (grid >= s[0]) & (grid <= s[-1])
+        out[i, inside] = np.interp(grid[inside], s, v)
+    return out
+
+
+def value_at(run: Run, step: float) -> float:
+    s, v = run
+    if step < s[0] or step > s[-1]:
+        return float("nan")
+    return float(np.interp(step, s, v))
+
+
+def final(run: Run) -> float:
+    return float(run[1][-1])
+
+
+def _stats(matrix: np.ndarray, grid: np.ndarray) -> Curve:
+    count = np.isfinite(matrix).sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        total = np.nansum(matrix, axis=0)
+        mean = np.where(count > 0, total / np.maximum(count, 1), np.nan)
+        sq = np.nansum((matrix - mean) ** 2, axis=0)
+        std = np.where(count > 1, np.sqrt(sq / np.maximum(count - 1, 1)), np.nan)
+    return Curve(grid, mean, std, count, matrix.shape[0])
+
+
+def task_curve(runs: list[Run]) -> Curve:
+    if not runs:
+        return Curve(np.array([]), np.array([]), np.array([]), np.array([], dtype=int), 0)
+    grid = np.unique(np.concatenate([s for s, _ in runs]))
+    return _stats(align(runs, grid), grid)
+
+
+def domain_curve(runs_by_task: dict[str, dict[int, Run]]) -> Curve:
+    """Average over tasks per seed number, then mean and std over seed numbers."""
+    all_runs = [r for per_seed in runs_by_task.values() for r in per_seed.values()]
+    if not all_runs:
+        return task_curve([])
+    grid = np.unique(np.concatenate([s for s, _ in all_runs]))
+    seeds = sorted({seed for per_seed in runs_by_task.values() for seed in per_seed})
+    rows = []
+    for seed in seeds:
+        per_task = [per_seed[seed] for per_seed in runs_by_task.values() if seed in per_seed]
+        # Mean over this seed's tasks, only where every one of them has data (no mix of task subsets).
+        rows.append(align(per_task, grid).mean(axis=0))
+    return _stats(np.array(rows), grid)
+
+
+def first_step_reaching(curve: Curve, threshold: float) -> float:
+    """First step where the seed-mean curve reaches threshold (NaN if it never does)."""
+    hit = np.flatnonzero(np.nan_to_num(curve.mean, nan=-np.inf) >= threshold)
+    return float(curve.steps[hit[0]]) if hit.size else float("nan")

@@ -1,0 +1,335 @@
+"""Figures. Each variant keeps one color (and line style) in every figure of a report.
+
+Drawn on `matplotlib.figure.Figure` objects with the Agg canvas, never through pyplot, so a report leaves
+no global state behind and needs no display.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.ticker import FuncFormatter
+
+from rlpd_cli.ablations import FACTORS
+from rlpd_cli.report import curves, stats
+from rlpd_cli.report.collect import EXCLUDED
+from rlpd_cli.report.summary import Scores
+from rlpd_cli.report.tables import fmt_steps
+
+# Okabe & Ito (2008), colorblind-safe; black is kept for the reference variant, yellow last (faint on white).
+PALETTE = ["#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#8C564B", "#F0E442"]
+LINESTYLES = ["-", "--", ":", "-."]
+REFERENCE_COLOR = "#000000"
+DPI = 150
+PANEL = (3.8, 2.9)
+NCOLS = 4
+SCORE_LABEL = "normalized score (%)"
+STEPS_LABEL = "environment steps"
+
+
+@dataclass(frozen=True)
+class Style:
+    color: str
+    linestyle: str = "-"
+
+
+def variant_styles(variants: list[str], reference: str | None) -> dict[str, Style]:
+    """Sorted variant names -> style; the reference variant is black. Computed once per report."""
+    styles = {}
+    others = [v for v in sorted(variants) if v != reference]
+    if reference in variants:
+        styles[reference] = Style(REFERENCE_COLOR)
+    for i, v in enumerate(others):
+        styles[v] = Style(PALETTE[i % len(PALETTE)], LINESTYLES[(i // len(PALETTE)) % len(LINESTYLES)])
+    return styles
+
+
+class Plotter:
+    def __init__(self, scores: Scores, out: Path, formats: tuple[str, ...], reference: str | None,
+                 seed: int = 0):
+        self.s, self.out, self.formats, self.reference, self.seed = scores, out, formats, reference, seed
+        self.styles = variant_styles(scores.variants, reference)
+        self.files: list[Path] = []
+
+    # -- plumbing ------------------------------------------------------------------------------------
+    def _panels(self, n: int, ncols: int = NCOLS, size: tuple[float, float] = PANEL) -> tuple[Figure, list[Axes]]:
+        ncols = max(1, min(ncols, n))
+        nrows = math.ceil(n / ncols)
+        fig = Figure(figsize=(size[0] * ncols, size[1] * nrows), layout="constrained")
+        FigureCanvasAgg(fig)
+        axes = fig.subplots(nrows, ncols, squeeze=False).ravel().tolist()
+        for ax in axes[n:]:
+            ax.set_visible(False)
+        return fig, axes[:n]
+
+    def _save(self, fig: Figure, name: str) -> None:
+        for fmt in self.formats:
+            path = self.out / f"{name}.{fmt}"
+            fig.savefig(path, dpi=DPI, bbox_inches="tight")
+            self.files.append(path)
+
+    def _legend(self, fig: Figure, labels: list[str], styles: dict[str, Style], title: str | None = None) -> None:
+        handles = [Line2D([], [], color=styles[v].color, linestyle=styles[v].linestyle, lw=2) for v in labels]
+        ncol = min(len(labels), 5 if max(map(len, labels), default=0) < 24 else 3)
+        fig.legend(handles, labels, loc="outside lower center", ncol=ncol, title=title, frameon=False)
+
+    def _curve(self, ax: Axes, curve: curves.Curve, style: Style) -> None:
+        if curve.empty:
+            return
+        x, m, sd = curve.steps, curve.mean, curve.std
+        full = curve.count == curve.n
+        ax.plot(x, np.where(full, m, np.nan), color=style.color, linestyle=style.linestyle, lw=1.8)
+        # Where some seeds have no data (still running, or shorter grids): dashed, thinner.
+        partial = ~full | np.r_[~full[1:], False] | np.r_[False, ~full[:-1]]
+        if (~full).any():
+            ax.plot(x, np.where(partial & (curve.count > 0), m, np.nan), color=style.color, linestyle=(0, (2, 2)),
+                    lw=1.0)
+        ok = np.isfinite(sd)
+        if ok.any():
+            ax.fill_between(x, m - sd, m + sd, where=ok, color=style.color, alpha=0.15, lw=0)
+
+    def _steps_axis(self, ax: Axes) -> None:
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: fmt_steps(v)))
+        ax.set_xlabel(STEPS_LABEL)
+        ax.grid(alpha=0.3)
+        ax.set_xlim(left=0)
+
+    def _score_label(self, task: str | None) -> str:
+        return "episode return" if task is not None and self.s.kind.get(task) == "return" else SCORE_LABEL
+
+    # -- figures ---------------------------------------------------------------------------------------
+    def all(self, factors: list[str]) -> list[Path]:
+        if not self.s.runs:
+            return self.files
+        self.task_curves()
+        self.domain_curves()
+        for factor in factors:
+            self.ablation(factor)
+        self.aggregate_intervals()
+        self.performance_profiles()
+        self.probability_of_improvement()
+        self.q_values()
+        return self.files
+
+    def task_curves(self) -> None:
+        fig, axes = self._panels(len(self.s.tasks))
+        for ax, task in zip(axes, self.s.tasks, strict=True):
+            for v in self.s.variants:
+                if (task, v) in self.s.runs:
+                    self._curve(ax, curves.task_curve(list(self.s.runs[(task, v)].values())), self.styles[v])
+            self._steps_axis(ax)
+            ax.set_ylabel(self._score_label(task))
+            ax.set_title(task)
+        fig.suptitle("Learning curves per task (mean ± 1 std over seeds; dashed: not every seed has data)")
+        self._legend(fig, self.s.variants, self.styles, "variant")
+        self._save(fig, "curves_tasks")
+
+    def _groups(self) -> dict[str, list[str]]:
+        groups = self.s.domains()
+        if len(groups) > 1:
+            groups["all tasks"] = [t for ts in groups.values() for t in ts]
+        return groups
+
+    def domain_curves(self) -> None:
+        groups = self._groups()
+        if not groups:
+            return
+        fig, axes = self._panels(len(groups))
+        for ax, (name, tasks) in zip(axes, groups.items(), strict=True):
+            for v in self.s.variants:
+                by_seed = {t: self.s.by_seed(t, v) for t in tasks if (t, v) in self.s.runs}
+                if by_seed:
+                    self._curve(ax, curves.domain_curve(by_seed), self.styles[v])
+            self._steps_axis(ax)
+            ax.set_ylabel(SCORE_LABEL)
+            ax.set_title(f"{name} ({len(tasks)} task{'s' * (len(tasks) > 1)})")
+        fig.suptitle("Learning curves per domain (task average per seed; mean ± 1 std over seeds)")
+        self._legend(fig, self.s.variants, self.styles, "variant")
+        self._save(fig, "curves_domains")
+
+    def ablation(self, factor: str) -> None:
+        ev = self.s.collected.evals
+        sub = ev[ev[factor].notna()]
+        if sub.empty:
+            return
+        levels = _level_order(factor, sub[factor].unique().tolist())
+        variants_per_level = {lv: sorted(sub.loc[sub[factor] == lv, "variant"].unique()) for lv in levels}
+        if all(len(vs) == 1 for vs in variants_per_level.values()):
+            styles = {lv: self.styles[vs[0]] for lv, vs in variants_per_level.items()}
+        else:
+            styles = {lv: Style(PALETTE[i % len(PALETTE)]) for i, lv in enumerate(levels)}
+        tasks = sorted(sub["task"].unique())
+        fig, axes = self._panels(len(tasks) + 1)
+        finals: dict[str, list[np.ndarray]] = {lv: [] for lv in levels}
+        for ax, task in zip(axes, tasks, strict=False):
+            for lv in levels:
+                runs = curves.runs_of(sub[(sub["task"] == task) & (sub[factor] == lv)])
+                if not runs:
+                    continue
+                self._curve(ax, curves.task_curve(list(runs.values())), styles[lv])
+                if self.s.kind.get(task) == "normalized":
+                    finals[lv].append(np.array([curves.final(r) for r in runs.values()]))
+            self._steps_axis(ax)
+            ax.set_ylabel(self._score_label(task))
+            ax.set_title(task)
+        ax = axes[-1]
+        estimates = {lv: stats.bootstrap_ci(f, "iqm", seed=self.seed) for lv, f in finals.items() if f}
+        _interval_panel(ax, list(estimates), estimates, {lv: styles[lv].color for lv in estimates})
+        ax.set_xlabel(f"IQM final {SCORE_LABEL}")
+        ax.set_title(f"final score, {len(tasks)} task{'s' * (len(tasks) > 1)} (95% CI)")
+        name = factor.removeprefix("factor_")
+        paper = f" — paper {FACTORS[name].paper}" if name in FACTORS else ""
+        fig.suptitle(f"Ablation: {name}{paper} (mean ± 1 std over seeds; other factors pooled)")
+        self._legend(fig, levels, styles, name)
+        self._save(fig, f"ablation_{_safe(name)}")
+
+    def _normalized_finals(self) -> tuple[list[str], dict[str, list[np.ndarray]]]:
+        tasks = self.s.normalized_tasks()
+        return tasks, {v: [self.s.finals(t, v) for t in tasks if (t, v) in self.s.runs] for v in self.s.variants}
+
+    def aggregate_intervals(self) -> None:
+        tasks, per_variant = self._normalized_finals()
+        variants = [v for v in self.s.variants if per_variant[v]]
+        if not variants:
+            return
+        est = {v: stats.interval_estimates(per_variant[v], seed=self.seed) for v in variants}
+        fig, axes = self._panels(4, ncols=4, size=(3.0, 0.45 * len(variants) + 1.2))
+        for ax, name in zip(axes, stats.ESTIMATORS, strict=True):
+            _interval_panel(ax, variants, {v: est[v][name] for v in variants},
+                            {v: self.styles[v].color for v in variants}, labels=ax is axes[0])
+            ax.set_title(stats.LABELS[name])
+            ax.set_xlabel(SCORE_LABEL if name != "optimality_gap" else "100 − score (%), lower is better")
+        fig.suptitle(f"Aggregate final scores over {len(tasks)} task(s) (95% stratified-bootstrap CIs)")
+        self._save(fig, "aggregate_intervals")
+
+    def performance_profiles(self) -> None:
+        tasks, per_variant = self._normalized_finals()
+        variants = [v for v in self.s.variants if per_variant[v]]
+        if not variants:
+            return
+        hi = max(100.0, max(float(np.max(np.concatenate(per_variant[v]))) for v in variants))
+        taus = np.linspace(0.0, hi, 101)
+        fig, (ax,) = self._panels(1, size=(5.5, 3.6))
+        for v in variants:
+            prof, lo, up = stats.performance_profile(per_variant[v], taus, seed=self.seed)
+            st = self.styles[v]
+            ax.plot(taus, prof, color=st.color, linestyle=st.linestyle, lw=1.8)
+            if np.isfinite(lo).any():
+                ax.fill_between(taus, lo, up, color=st.color, alpha=0.15, lw=0)
+        ax.set_xlabel(f"{SCORE_LABEL} threshold τ")
+        ax.set_ylabel("fraction of runs with score > τ")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        fig.suptitle(f"Performance profiles: final scores over {len(tasks)} task(s) (95% CI bands)")
+        self._legend(fig, variants, self.styles, "variant")
+        self._save(fig, "performance_profiles")
+
+    def probability_of_improvement(self) -> None:
+        ref = self.reference
+        if ref not in self.s.variants:
+            return
+        tasks = self.s.normalized_tasks()
+        others = [v for v in self.s.variants if v != ref]
+        est = {}
+        for v in others:
+            both = [t for t in tasks if (t, v) in self.s.runs and (t, ref) in self.s.runs]
+            if both:
+                est[v] = stats.poi_ci([self.s.finals(t, v) for t in both], [self.s.finals(t, ref) for t in both],
+                                      seed=self.seed)
+        if not est:
+            return
+        fig, (ax,) = self._panels(1, size=(5.5, 0.45 * len(est) + 1.4))
+        _interval_panel(ax, list(est), est, {v: self.styles[v].color for v in est})
+        ax.axvline(0.5, color="0.5", lw=1, linestyle="--")
+        ax.set_xlim(-0.02, 1.02)
+        ax.set_xlabel(f"P(variant > {ref}) on final score")
+        fig.suptitle(f"Probability of improvement over {ref} on final scores (95% CI)")
+        self._save(fig, "probability_of_improvement")
+
+    def q_values(self) -> None:
+        tr = self.s.collected.train
+        if tr.empty or not np.isfinite(tr["q_max"]).any():
+            return
+        tr = tr[np.isfinite(tr["q_max"])]
+        ended = set(tr.loc[tr["state"].isin(EXCLUDED), "run_id_key"])
+        tasks = sorted(tr["task"].unique())
+        fig, axes = self._panels(len(tasks))
+        variants = sorted(tr["variant"].unique())
+        styles = self.styles | variant_styles([v for v in variants if v not in self.styles], None)
+        for ax, task in zip(axes, tasks, strict=True):
+            for v in variants:
+                runs = curves.runs_of(tr[(tr["task"] == task) & (tr["variant"] == v)], "q_max")
+                if not runs:
+                    continue
+                st = styles[v]
+                for key, (s, q) in runs.items():
+                    ax.plot(s, q, color=st.color, lw=0.5, alpha=0.35)
+                    if key in ended:
+                        ax.plot(s[-1], q[-1], marker="x", color=st.color, ms=7, mew=2)
+                c = curves.task_curve(list(runs.values()))
+                med = np.nanmedian(curves.align(list(runs.values()), c.steps), axis=0)
+                ax.plot(c.steps, med, color=st.color, linestyle=st.linestyle, lw=1.8)
+            ax.set_yscale("log" if (tr.loc[tr["task"] == task, "q_max"] > 0).all() else "symlog")
+            self._steps_axis(ax)
+            ax.set_ylabel("max Q over batch (log)")
+            ax.set_title(task)
+        fig.suptitle("Critic Q-values from train.csv (bold: median over seeds; thin: each seed; "
+                     "×: run diverged or failed there)")
+        self._legend(fig, variants, styles, "variant")
+        self._save(fig, "q_values")
+
+
+def _interval_panel(ax: Axes, names: list[str], est: dict[str, stats.Interval], colors: dict[str, str],
+                    labels: bool = True) -> None:
+    """rliable-style interval estimates: one row per name, a bar over the CI and a tick at the point."""
+    values = []
+    for i, name in enumerate(names):
+        e, y = est[name], len(names) - 1 - i
+        if e.has_ci:
+            ax.barh(y, e.hi - e.lo, left=e.lo, height=0.6, color=colors[name], alpha=0.6)
+            tick = "white" if colors[name] == REFERENCE_COLOR else "black"
+            ax.plot([e.point, e.point], [y - 0.3, y + 0.3], color=tick, lw=2)
+            values += [e.lo, e.hi]
+        elif np.isfinite(e.point):
+            ax.plot(e.point, y, "o", color=colors[name])
+        values.append(e.point)
+    finite = [v for v in values if np.isfinite(v)]
+    if finite:
+        lo, hi = min(finite), max(finite)
+        pad = 0.08 * (hi - lo) if hi > lo else max(1.0, 0.05 * abs(hi))
+        ax.set_xlim(lo - pad, hi + pad)
+    ax.set_yticks(range(len(names)))
+    ax.set_yticklabels(list(reversed(names)) if labels else [])
+    ax.set_ylim(-0.6, len(names) - 0.4)
+    ax.grid(axis="x", alpha=0.3)
+
+
+def _level_order(factor: str, present: list[str]) -> list[str]:
+    name = factor.removeprefix("factor_")
+    if name in FACTORS:
+        known = [lv for lv in FACTORS[name].levels if lv in present]
+        return known + sorted(lv for lv in present if lv not in known)
+    return sorted(present, key=_natural)
+
+
+def _natural(text: str) -> tuple[float, str]:
+    try:
+        return (float(text), "")
+    except ValueError:
+        return (math.inf, text)
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.=-]+", "_", name)
+
+
+FigureFn = Callable[[], None]

@@ -1,0 +1,146 @@
+"""The summary as summary.csv (raw numbers), summary.md, summary.tex (booktabs) and a rich terminal table."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pandas as pd
+from rich.console import Console
+from rich.table import Table
+from rich.text import Text
+
+from rlpd_cli.report.summary import BUDGETS
+
+
+def fmt_steps(x: float) -> str:
+    if x is None or not math.isfinite(x):
+        return "–"
+    for div, suffix in ((1e6, "M"), (1e3, "k")):
+        if abs(x) >= div:
+            return f"{x / div:.3g}{suffix}"
+    return f"{x:.0f}"
+
+
+def _num(x: float, digits: int = 1) -> str:
+    return "–" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+def _seeds(row: pd.Series) -> str:
+    extra = []
+    if row["running"]:
+        extra.append(f"{row['running']} running")
+    if row["excluded"]:
+        extra.append(f"{row['excluded']} excluded")
+    tasks = f" / {row['n_tasks']} task{'s' * (row['n_tasks'] != 1)}" if row["scope"] != "task" else ""
+    return f"{row['n']}{tasks}" + (f" ({', '.join(extra)})" if extra else "")
+
+
+def _mean_std(row: pd.Series, pm: str = "±") -> str:
+    if not math.isfinite(row["final_std"]):
+        return f"{_num(row['final_mean'])} (n=1)" if row["n"] == 1 else _num(row["final_mean"])
+    return f"{_num(row['final_mean'])} {pm} {_num(row['final_std'])}"
+
+
+def _iqm(row: pd.Series) -> str:
+    if row["n"] == 0:
+        return "– (no usable run)"
+    if not math.isfinite(row["iqm_lo"]):
+        return f"{_num(row['iqm'])} (n={row['n']}, no CI)"
+    return f"{_num(row['iqm'])} [{_num(row['iqm_lo'])}, {_num(row['iqm_hi'])}]"
+
+
+def _poi(row: pd.Series) -> str:
+    if not math.isfinite(row["poi"]):
+        return "–"
+    if not math.isfinite(row["poi_lo"]):
+        return f"{row['poi']:.2f} (no CI)"
+    return f"{row['poi']:.2f} [{row['poi_lo']:.2f}, {row['poi_hi']:.2f}]"
+
+
+def display_frame(summary: pd.DataFrame, reference: str | None, threshold: float) -> pd.DataFrame:
+    """The summary with formatted cells, the columns shown in summary.md and summary.tex."""
+    if summary.empty:
+        return pd.DataFrame(columns=["task", "variant", "seeds", "final score (mean ± std)", "IQM [95% CI]"])
+    out = pd.DataFrame({
+        "task": summary["task"], "variant": summary["variant"], "seeds": summary.apply(_seeds, axis=1),
+        "final score (mean ± std)": summary.apply(_mean_std, axis=1),
+        "IQM [95% CI]": summary.apply(_iqm, axis=1),
+        "budget (steps)": summary["budget_step"].map(fmt_steps),
+    })
+    for b in BUDGETS:
+        out[f"@{int(b * 100)}%"] = summary[f"score_at_{int(b * 100)}"].map(_num)
+    out[f"steps to {threshold:g}"] = summary[f"steps_to_{threshold:g}"].map(fmt_steps)
+    if summary["success"].notna().any():
+        out["success"] = summary["success"].map(lambda x: "–" if not math.isfinite(x) else f"{x:.2f}")
+    if reference is not None:
+        out[f"P(> {reference}) [95% CI]"] = summary.apply(_poi, axis=1)
+    return out
+
+
+def write_csv(summary: pd.DataFrame, path: Path) -> Path:
+    summary.to_csv(path, index=False, float_format="%.6g")
+    return path
+
+
+def write_markdown(display: pd.DataFrame, notes: list[str], path: Path) -> Path:
+    cols = list(display.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
+    for _, row in display.iterrows():
+        lines.append("| " + " | ".join(str(row[c]).replace("|", "\\|") for c in cols) + " |")
+    body = "\n".join(lines)
+    note_text = "\n".join(f"- {n}" for n in notes)
+    path.write_text(f"# Summary\n\n{body}\n\n{note_text}\n")
+    return path
+
+
+_TEX = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_", "{": r"\{",
+        "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}"}
+
+
+def tex_escape(text: str) -> str:
+    out = "".join(_TEX.get(ch, ch) for ch in str(text))
+    return out.replace("±", r"$\pm$").replace("–", "--").replace(">", r"$>$")
+
+
+def write_latex(display: pd.DataFrame, scopes: pd.Series, caption: str, path: Path) -> Path:
+    cols = list(display.columns)
+    lines = [r"\begin{table}[t]", r"\centering", r"\small", f"\\caption{{{tex_escape(caption)}}}",
+             r"\begin{tabular}{ll" + "r" * (len(cols) - 2) + "}", r"\toprule",
+             " & ".join(tex_escape(c) for c in cols) + r" \\", r"\midrule"]
+    prev_task, prev_scope = None, None
+    for (_, row), scope in zip(display.iterrows(), scopes, strict=True):
+        if prev_task is not None and (row["task"] != prev_task or scope != prev_scope):
+            lines.append(r"\midrule")
+        task = tex_escape(row["task"]) if row["task"] != prev_task else ""
+        cells = [task] + [tex_escape(row[c]) for c in cols[1:]]
+        lines.append(" & ".join(cells) + r" \\")
+        prev_task, prev_scope = row["task"], scope
+    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def print_report(console: Console, summary: pd.DataFrame, reference: str | None, files: list[Path],
+                 warnings: list[str]) -> None:
+    table = Table(title="RLPD report: final normalized score (%)", header_style="bold")
+    for col, justify in (("task", "left"), ("variant", "left"), ("seeds", "right"),
+                         ("final (mean ± std)", "right"), ("IQM [95% CI]", "right")):
+        table.add_column(col, justify=justify)
+    if reference is not None:
+        table.add_column(f"P(> {reference})", justify="right")
+    prev = None
+    for _, row in summary.iterrows():
+        if prev is not None and row["task"] != prev:
+            table.add_section()
+        cells = [row["task"] if row["task"] != prev else "", row["variant"], _seeds(row), _mean_std(row), _iqm(row)]
+        if reference is not None:
+            cells.append(_poi(row))
+        table.add_row(*[Text(c) for c in cells], style="bold" if row["scope"] != "task" else None)
+        prev = row["task"]
+    console.print(table)
+    for w in warnings:
+        console.print(f"[yellow]warning:[/] {w}", highlight=False)
+    console.print(f"[bold]{len(files)} files written:[/]")
+    for f in files:
+        console.print(f"  {f}", highlight=False)
