@@ -39,6 +39,7 @@ _NOISY_WARNINGS = (
     r".*settotalmass.*",
     r".*env\.\w+ to get variables from other wrappers is deprecated.*",
     r".*The environment .* is out of date.*",
+    r"`(author|author_email|eval_env|code_permalink|algorithm_name)` is set to None.*",  # minari, on create
 )
 
 
@@ -58,10 +59,15 @@ def _silenced_fds(log_path: str) -> Iterator[None]:
     sys.stderr.flush()
     try:
         saved = [os.dup(1), os.dup(2)]
-    except OSError:  # no real fds (embedded interpreters): nothing to silence
-        yield
+    except OSError:  # no real fds (embedded interpreters): Python-level only
+        with open(log_path, "a") as text_log, contextlib.redirect_stdout(text_log), \
+                contextlib.redirect_stderr(text_log):
+            yield
         return
-    with open(log_path, "ab") as log:
+    with open(log_path, "ab") as log, open(log_path, "a") as text_log, \
+            contextlib.redirect_stdout(text_log), contextlib.redirect_stderr(text_log):
+        # Python-level prints (gymnasium_robotics' notice) go through sys.stderr, which test runners and
+        # rich may have replaced; C-level writes (MuJoCo) go to fds 1 and 2. Catch both.
         os.dup2(log.fileno(), 1)
         os.dup2(log.fileno(), 2)
         try:
