@@ -16,9 +16,10 @@ Which runs enter the statistics, and why:
 
 from __future__ import annotations
 
+import csv
 import hashlib
+import io
 import json
-import warnings as pywarnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -91,10 +92,10 @@ def collect(results_dir: Path, include_diverged: bool = False) -> Collected:
             continue
         metas.append(meta)
         ev = _read_csv(run.path / EVAL_CSV, rel, warnings, required=meta["state"] == "done")
-        if ev is not None and len(ev):
+        if ev is not None:
             eval_frames.append((meta, ev))
         tr = _read_csv(run.path / TRAIN_CSV, rel, warnings, required=False)
-        if tr is not None and len(tr):
+        if tr is not None:
             train_frames.append((meta, tr))
     if not metas:
         raise RlpdError(f"{results_dir}: no run directories (folders with a run.json) below it", hint=_HINT)
@@ -185,39 +186,58 @@ def factor_column(name: str) -> str:
     return f"factor_{name}" if name in CORE_COLUMNS or name in ("run_id_key", "score_kind") else name
 
 
-def _read_csv(path: Path, rel: str, warnings: list[str], required: bool) -> pd.DataFrame | None:
+# One parsed CSV: column name -> float array (missing or non-numeric cells are NaN).
+Table = dict[str, np.ndarray]
+
+
+def _read_csv(path: Path, rel: str, warnings: list[str], required: bool) -> Table | None:
+    """Parse a run's CSV with the csv module into float arrays (pandas.read_csv per file is ~20x slower)."""
     name = path.name
     if not path.exists():
         if required:
             warnings.append(f"{rel}/{name}: missing although the run is done")
         return None
     try:
-        df = pd.read_csv(path)
-    except pd.errors.EmptyDataError:
+        rows = list(csv.reader(io.StringIO(path.read_text(encoding="utf-8", errors="strict"))))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        warnings.append(f"{rel}/{name}: unreadable ({type(exc).__name__}); skipped")
         return None
-    except (pd.errors.ParserError, UnicodeDecodeError, ValueError):
-        try:
-            with pywarnings.catch_warnings():
-                pywarnings.simplefilter("ignore")
-                df = pd.read_csv(path, on_bad_lines="skip", encoding_errors="replace")
-        except Exception as exc:  # noqa: BLE001 - any unreadable file is skipped, never fatal
-            warnings.append(f"{rel}/{name}: unreadable ({type(exc).__name__}); skipped")
-            return None
-        if "step" in df.columns:
-            warnings.append(f"{rel}/{name}: malformed lines skipped")
-    if "step" not in df.columns:
+    if not rows:
+        return None
+    header = [h.strip() for h in rows[0]]
+    if "step" not in header:
         warnings.append(f"{rel}/{name}: corrupted (no 'step' column); skipped")
         return None
+    body = [r for r in rows[1:] if len(r) == len(header)]
+    # A row cut short by a crash mid-write is expected at the end; anything else is worth a warning.
+    malformed = sum(1 for r in rows[1:-1] if len(r) != len(header))
+    if not body:
+        return None
+    cells = np.array(body, dtype=object)
+    cells[cells == ""] = "nan"
+    table: Table = {}
     bad = 0
-    for col in df.columns:
-        if df[col].dtype == object or str(df[col].dtype).startswith("str"):
-            coerced = pd.to_numeric(df[col], errors="coerce")
-            bad += int(coerced.isna().sum() - df[col].isna().sum())
-            df[col] = coerced
-    df = df[np.isfinite(df["step"])]
-    if bad:
-        warnings.append(f"{rel}/{name}: {bad} non-numeric value(s) read as missing")
-    return df
+    for j, col in enumerate(header):
+        try:
+            table[col] = cells[:, j].astype(float)
+        except ValueError:
+            table[col] = np.array([_float(c) for c in cells[:, j]])
+            bad += int(np.isnan(table[col]).sum() - sum(c.strip().lower() == "nan" for c in cells[:, j]))
+    ok = np.isfinite(table["step"])
+    if not ok.all():
+        table = {k: v[ok] for k, v in table.items()}
+    if malformed or bad:
+        what = [f"{malformed} malformed line(s) skipped"] * bool(malformed) + \
+            [f"{bad} non-numeric value(s) read as missing"] * bool(bad)
+        warnings.append(f"{rel}/{name}: {', '.join(what)}")
+    return table
+
+
+def _float(cell: str) -> float:
+    try:
+        return float(cell)
+    except ValueError:
+        return float("nan")
 
 
 def _choose_configs(runs: pd.DataFrame, warnings: list[str]) -> pd.Series:
@@ -262,27 +282,29 @@ def _text(x: Any) -> bool:
     return isinstance(x, str) and bool(x.strip())
 
 
-def _tidy(frames: list[tuple[dict[str, Any], pd.DataFrame]], used: set[str], factors: list[str],
+def _tidy(tables: list[tuple[dict[str, Any], Table]], used: set[str], factors: list[str],
           values: list[str]) -> pd.DataFrame:
-    parts = []
-    for meta, df in frames:
-        if meta["run_id_key"] not in used:
-            continue
-        cols = {"step": df["step"].to_numpy(dtype=float)}
-        for v in values:
-            cols[v] = df[v].to_numpy(dtype=float) if v in df.columns else np.full(len(df), np.nan)
-        part = pd.DataFrame(cols)
-        for k in ("suite", "task", "domain", "variant", "seed", "run_id", "config_id", "state", "in_progress",
-                  "run_id_key"):
-            part[k] = meta[k]
-        for f in factors:
-            part[f] = meta["factors"].get(f)
-        parts.append(part)
-    if not parts:
-        base = ["suite", "task", "domain", "variant", "seed", "run_id", "config_id", "state", "in_progress",
-                "run_id_key", "step", *values, *factors]
-        return pd.DataFrame({c: pd.Series(dtype=float) for c in base})
-    out = pd.concat(parts, ignore_index=True)
+    """Concatenate per-run arrays into one frame; metadata repeated per row (one DataFrame built, not 1,000)."""
+    meta_cols = ["suite", "task", "domain", "variant", "seed", "run_id", "config_id", "state", "in_progress",
+                 "run_id_key"]
+    chosen = [(m, t) for m, t in tables if m["run_id_key"] in used]
+    if not chosen:
+        return pd.DataFrame({c: pd.Series(dtype=float) for c in [*meta_cols, "step", *values, *factors]})
+    lengths = np.array([len(t["step"]) for _, t in chosen])
+    cols: dict[str, Any] = {}
+    for k in meta_cols:
+        cols[k] = np.repeat(np.array([m[k] for m, _ in chosen], dtype=object), lengths)
+    for f in factors:
+        cols[f] = np.repeat(np.array([m["factors"].get(f) for m, _ in chosen], dtype=object), lengths)
+    cols["step"] = np.concatenate([t["step"] for _, t in chosen])
+    for v in values:
+        cols[v] = np.concatenate([t[v] if v in t else np.full(len(t["step"]), np.nan) for _, t in chosen])
+    out = pd.DataFrame(cols)
+    out["seed"] = out["seed"].astype(int)
+    out["in_progress"] = out["in_progress"].astype(bool)
+    for k in meta_cols:
+        if k not in ("seed", "in_progress"):
+            out[k] = out[k].astype(str)
     return out.sort_values(["task", "variant", "seed", "step"], kind="stable").reset_index(drop=True)
 
 

@@ -8,16 +8,16 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.ticker import FuncFormatter
+from matplotlib.ticker import FuncFormatter, NullLocator
 
 from rlpd_cli.ablations import FACTORS
 from rlpd_cli.report import curves, stats
@@ -103,6 +103,11 @@ class Plotter:
         ax.grid(alpha=0.3)
         ax.set_xlim(left=0)
 
+    def _order(self, tasks) -> list[str]:
+        """Tasks in the report's order (grouped by domain), unknown ones last."""
+        present = set(tasks)
+        return [t for t in self.s.tasks if t in present] + sorted(present - set(self.s.tasks))
+
     def _score_label(self, task: str | None) -> str:
         return "episode return" if task is not None and self.s.kind.get(task) == "return" else SCORE_LABEL
 
@@ -167,7 +172,7 @@ class Plotter:
             styles = {lv: self.styles[vs[0]] for lv, vs in variants_per_level.items()}
         else:
             styles = {lv: Style(PALETTE[i % len(PALETTE)]) for i, lv in enumerate(levels)}
-        tasks = sorted(sub["task"].unique())
+        tasks = self._order(sub["task"].unique())
         fig, axes = self._panels(len(tasks) + 1)
         finals: dict[str, list[np.ndarray]] = {lv: [] for lv in levels}
         for ax, task in zip(axes, tasks, strict=False):
@@ -222,9 +227,9 @@ class Plotter:
         for v in variants:
             prof, lo, up = stats.performance_profile(per_variant[v], taus, seed=self.seed)
             st = self.styles[v]
-            ax.plot(taus, prof, color=st.color, linestyle=st.linestyle, lw=1.8)
+            ax.step(taus, prof, where="post", color=st.color, linestyle=st.linestyle, lw=1.8)
             if np.isfinite(lo).any():
-                ax.fill_between(taus, lo, up, color=st.color, alpha=0.15, lw=0)
+                ax.fill_between(taus, lo, up, step="post", color=st.color, alpha=0.15, lw=0)
         ax.set_xlabel(f"{SCORE_LABEL} threshold τ")
         ax.set_ylabel("fraction of runs with score > τ")
         ax.set_ylim(-0.02, 1.02)
@@ -261,7 +266,7 @@ class Plotter:
             return
         tr = tr[np.isfinite(tr["q_max"])]
         ended = set(tr.loc[tr["state"].isin(EXCLUDED), "run_id_key"])
-        tasks = sorted(tr["task"].unique())
+        tasks = self._order(tr["task"].unique())
         fig, axes = self._panels(len(tasks))
         variants = sorted(tr["variant"].unique())
         styles = self.styles | variant_styles([v for v in variants if v not in self.styles], None)
@@ -271,14 +276,17 @@ class Plotter:
                 if not runs:
                     continue
                 st = styles[v]
-                for key, (s, q) in runs.items():
-                    ax.plot(s, q, color=st.color, lw=0.5, alpha=0.35)
-                    if key in ended:
-                        ax.plot(s[-1], q[-1], marker="x", color=st.color, ms=7, mew=2)
+                # One collection for all seeds: 1,000 separate lines take seconds to draw.
+                ax.add_collection(LineCollection([np.column_stack(r) for r in runs.values()], colors=st.color,
+                                                 linewidths=0.5, alpha=0.35))
+                ends = np.array([(r[0][-1], r[1][-1]) for k, r in runs.items() if k in ended]).reshape(-1, 2)
+                if ends.size:
+                    ax.plot(ends[:, 0], ends[:, 1], "x", color=st.color, ms=7, mew=2)
                 c = curves.task_curve(list(runs.values()))
                 med = np.nanmedian(curves.align(list(runs.values()), c.steps), axis=0)
                 ax.plot(c.steps, med, color=st.color, linestyle=st.linestyle, lw=1.8)
             ax.set_yscale("log" if (tr.loc[tr["task"] == task, "q_max"] > 0).all() else "symlog")
+            ax.yaxis.set_minor_locator(NullLocator())  # minor log ticks cost ~1 s per figure to lay out
             self._steps_axis(ax)
             ax.set_ylabel("max Q over batch (log)")
             ax.set_title(task)
@@ -295,12 +303,12 @@ def _interval_panel(ax: Axes, names: list[str], est: dict[str, stats.Interval], 
     for i, name in enumerate(names):
         e, y = est[name], len(names) - 1 - i
         if e.has_ci:
-            ax.barh(y, e.hi - e.lo, left=e.lo, height=0.6, color=colors[name], alpha=0.6)
-            tick = "white" if colors[name] == REFERENCE_COLOR else "black"
-            ax.plot([e.point, e.point], [y - 0.3, y + 0.3], color=tick, lw=2)
+            ax.barh(y, e.hi - e.lo, left=e.lo, height=0.6, color=colors[name], alpha=0.5)
+            ax.plot([e.point, e.point], [y - 0.3, y + 0.3], color="black", lw=1.5)
             values += [e.lo, e.hi]
-        elif np.isfinite(e.point):
-            ax.plot(e.point, y, "o", color=colors[name])
+        if np.isfinite(e.point):
+            # The dot keeps a zero-width CI (or no CI: one seed) visible and in the variant's color.
+            ax.plot(e.point, y, "o", color=colors[name], mec="black", mew=0.8, ms=5, zorder=3)
         values.append(e.point)
     finite = [v for v in values if np.isfinite(v)]
     if finite:
@@ -332,4 +340,3 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.=-]+", "_", name)
 
 
-FigureFn = Callable[[], None]

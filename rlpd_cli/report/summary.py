@@ -63,7 +63,7 @@ class Scores:
                 ok = curves.runs_of(g, "success_rate")
                 out.success[(task, variant)] = float(np.mean([curves.final(r) for r in ok.values()])) \
                     if ok else float("nan")
-        out.tasks = sorted({t for t, _ in out.runs})
+        out.tasks = sorted({t for t, _ in out.runs}, key=lambda t: (out.domain[t], t))  # panels grouped by domain
         out.variants = sorted({v for _, v in out.runs})
         return out
 
@@ -98,7 +98,8 @@ def summarize(scores: Scores, reference: str | None, threshold: float = 50.0, se
     excluded = _excluded_counts(scores.collected)
     variants = sorted(set(scores.variants) | {v for _, v in excluded})
     order = ([ref] if ref else []) + [v for v in variants if v != ref]
-    for task in sorted(set(scores.tasks) | {t for t, _ in excluded}):
+    tasks = scores.tasks + sorted({t for t, _ in excluded} - set(scores.tasks))
+    for task in tasks:
         for variant in order:
             if (task, variant) in scores.runs:
                 rows.append(_task_row(scores, task, variant, ref, threshold, excluded, seed))

@@ -62,8 +62,9 @@ def display_frame(summary: pd.DataFrame, reference: str | None, threshold: float
     """The summary with formatted cells, the columns shown in summary.md and summary.tex."""
     if summary.empty:
         return pd.DataFrame(columns=["task", "variant", "seeds", "final score (mean ± std)", "IQM [95% CI]"])
+    task = summary["task"].where(summary["score_kind"] != "return", summary["task"] + " (return)")
     out = pd.DataFrame({
-        "task": summary["task"], "variant": summary["variant"], "seeds": summary.apply(_seeds, axis=1),
+        "task": task, "variant": summary["variant"], "seeds": summary.apply(_seeds, axis=1),
         "final score (mean ± std)": summary.apply(_mean_std, axis=1),
         "IQM [95% CI]": summary.apply(_iqm, axis=1),
         "budget (steps)": summary["budget_step"].map(fmt_steps),
@@ -133,7 +134,8 @@ def print_report(console: Console, summary: pd.DataFrame, reference: str | None,
     for _, row in summary.iterrows():
         if prev is not None and row["task"] != prev:
             table.add_section()
-        cells = [row["task"] if row["task"] != prev else "", row["variant"], _seeds(row), _mean_std(row), _iqm(row)]
+        label = row["task"] + (" (return)" if row["score_kind"] == "return" else "")
+        cells = [label if row["task"] != prev else "", row["variant"], _seeds(row), _mean_std(row), _iqm(row)]
         if reference is not None:
             cells.append(_poi(row))
         table.add_row(*[Text(c) for c in cells], style="bold" if row["scope"] != "task" else None)
