@@ -285,10 +285,11 @@ class Plotter:
                 c = curves.task_curve(list(runs.values()))
                 med = np.nanmedian(curves.align(list(runs.values()), c.steps), axis=0)
                 ax.plot(c.steps, med, color=st.color, linestyle=st.linestyle, lw=1.8)
-            ax.set_yscale("log" if (tr.loc[tr["task"] == task, "q_max"] > 0).all() else "symlog")
+            scale = "log" if (tr.loc[tr["task"] == task, "q_max"] > 0).all() else "symlog"  # symlog: Q <= 0 seen
+            ax.set_yscale(scale)
             ax.yaxis.set_minor_locator(NullLocator())  # minor log ticks cost ~1 s per figure to lay out
             self._steps_axis(ax)
-            ax.set_ylabel("max Q over batch (log)")
+            ax.set_ylabel(f"max Q over batch ({scale})")
             ax.set_title(task)
         fig.suptitle("Critic Q-values from train.csv (bold: median over seeds; thin: each seed; "
                      "×: run diverged or failed there)")
