@@ -32,8 +32,8 @@ def _offline(n_episodes=3, length=10, obs_dim=3, act_dim=2, value=-1.0) -> Offli
     obs[:, 0] = np.arange(len(obs))  # row id, to check next-obs indexing
     actions = np.full((n_episodes * length, act_dim), value, np.float32)
     rewards = np.zeros(n_episodes * length, np.float32)
-    masks = np.ones(n_episodes * length, np.float32)
-    return OfflineData(obs, actions, rewards, masks, lengths)
+    terminals = np.zeros(n_episodes * length, bool)
+    return OfflineData(obs, actions, rewards, terminals, lengths)
 
 
 def _online(obs_dim=3, act_dim=2, n=50, value=1.0) -> ReplayBuffer:

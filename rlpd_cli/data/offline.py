@@ -68,27 +68,30 @@ def concat_episodes(parts: list[RawEpisodes]) -> RawEpisodes:
 
 
 class OfflineData:
-    """A fixed dataset of transitions; `gather(idx)` returns a training batch."""
+    """A fixed dataset of transitions; `gather(idx)` returns a training batch.
 
-    def __init__(self, observations: np.ndarray, actions: np.ndarray, rewards: np.ndarray, masks: np.ndarray,
-                 episode_lengths: np.ndarray, source: str = ""):
+    Nothing per-transition is held privately: observations, actions, raw rewards and terminals are the
+    (memory-mapped) cache arrays; obs/next-obs rows are found from the episode boundaries by binary search
+    and the training-reward transform runs on the gathered batch. So N workers on one machine share one copy.
+    """
+
+    def __init__(self, observations: np.ndarray, actions: np.ndarray, rewards: np.ndarray, terminals: np.ndarray,
+                 episode_lengths: np.ndarray, *, reward_fn: Callable[[np.ndarray], np.ndarray] | None = None,
+                 source: str = ""):
         lengths = np.asarray(episode_lengths, np.int64)
         n = int(lengths.sum())
-        if actions.shape[0] != n or rewards.shape[0] != n or masks.shape[0] != n:
-            raise ValueError("actions, rewards and masks must have sum(episode_lengths) rows")
+        if actions.shape[0] != n or rewards.shape[0] != n or terminals.shape[0] != n:
+            raise ValueError("actions, rewards and terminals must have sum(episode_lengths) rows")
         if observations.shape[0] != n + len(lengths):
             raise ValueError("observations must have T_e + 1 rows per episode")
         self.observations = observations
         self.actions = actions
-        self.rewards = np.asarray(rewards, np.float32)
-        self.masks = np.asarray(masks, np.float32)
+        self.raw_rewards = rewards
+        self.terminals = terminals
         self.episode_lengths = lengths
+        self.reward_fn = reward_fn
         self.source = source
-        # Transition t of episode e reads obs row (start of e's rows) + t; episode e's rows start at
-        # (transitions before e) + e.
-        episode_of = np.repeat(np.arange(len(lengths)), lengths)
-        self.obs_index = (np.arange(n) + episode_of).astype(np.int64)
-        self.next_index = self.obs_index + 1
+        self._ends = np.cumsum(lengths)  # transition index one past each episode's last
 
     @property
     def size(self) -> int:
@@ -111,40 +114,65 @@ class OfflineData:
 
     @property
     def nbytes(self) -> int:
-        return int(sum(a.nbytes for a in (self.observations, self.actions, self.rewards, self.masks,
-                                           self.obs_index, self.next_index)))
+        """Bytes of the dataset arrays (shared through the page cache when memory-mapped)."""
+        return int(sum(a.nbytes for a in (self.observations, self.actions, self.raw_rewards, self.terminals,
+                                           self.episode_lengths)))
+
+    def _rewards(self, raw: np.ndarray) -> np.ndarray:
+        raw = np.asarray(raw, np.float32)
+        return raw if self.reward_fn is None else np.asarray(self.reward_fn(raw), np.float32)
+
+    @property
+    def rewards(self) -> np.ndarray:
+        """Training rewards of every transition (computed on access; `gather` does it per batch)."""
+        return self._rewards(self.raw_rewards)
+
+    @property
+    def masks(self) -> np.ndarray:
+        """1 - terminal of every transition (time limits are never terminals)."""
+        return 1.0 - np.asarray(self.terminals, np.float32)
+
+    def obs_rows(self, idx: np.ndarray) -> np.ndarray:
+        """Observation row of transitions `idx`: t + (episodes that end at or before t)."""
+        idx = np.asarray(idx, np.int64)
+        return idx + np.searchsorted(self._ends, idx, side="right")
+
+    @property
+    def obs_index(self) -> np.ndarray:
+        return self.obs_rows(np.arange(self.size))
+
+    @property
+    def next_index(self) -> np.ndarray:
+        return self.obs_index + 1
 
     def gather(self, idx: np.ndarray) -> dict[str, np.ndarray]:
         """Transitions `idx` (any shape) -> dict of float32 arrays shaped idx.shape + feature shape."""
         idx = np.asarray(idx)
         flat = idx.reshape(-1)
-        oi, ni = self.obs_index[flat], self.next_index[flat]
-        # One sorted fancy-index per array: sorting keeps mmap reads sequential-ish.
+        oi = self.obs_rows(flat)
         batch = {
             "observations": np.asarray(self.observations[oi], np.float32),
             "actions": np.asarray(self.actions[flat], np.float32),
-            "rewards": self.rewards[flat],
-            "masks": self.masks[flat],
-            "next_observations": np.asarray(self.observations[ni], np.float32),
+            "rewards": self._rewards(self.raw_rewards[flat]),
+            "masks": 1.0 - np.asarray(self.terminals[flat], np.float32),
+            "next_observations": np.asarray(self.observations[oi + 1], np.float32),
         }
         return {k: v.reshape(idx.shape + v.shape[1:]) for k, v in batch.items()}
 
     @classmethod
     def from_raw(cls, raw: RawEpisodes, reward_fn: Callable[[np.ndarray], np.ndarray] | None = None,
                  use_success: bool = False, source: str = "") -> OfflineData:
-        """Apply the training reward (masks = 1 - terminals: time limits are never terminals)."""
+        """Training reward = reward_fn(r) (of info['success'] as 0/1 with `use_success`); masks = 1 - terminals."""
         if use_success:
             if raw.success is None:
                 raise DatasetError(f"{source}: the dataset has no per-step 'success' info",
                                    hint="binary-reward tasks need infos/success (Minari) or "
                                         "infos/goal_achieved (D4RL) in the file")
-            rewards = raw.success.astype(np.float32)
+            rewards = raw.success
         else:
-            rewards = np.asarray(raw.rewards, np.float32)
-        if reward_fn is not None:
-            rewards = np.asarray(reward_fn(rewards), np.float32)
-        masks = 1.0 - np.asarray(raw.terminals, np.float32)
-        return cls(raw.observations, raw.actions, rewards, masks, raw.episode_lengths, source=source)
+            rewards = raw.rewards
+        return cls(raw.observations, raw.actions, rewards, raw.terminals, raw.episode_lengths,
+                   reward_fn=reward_fn, source=source)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -201,8 +229,8 @@ def _open_cache(root: Path, key: str) -> RawEpisodes | None:
         return None
     return RawEpisodes(
         observations=arrays["observations"], actions=arrays["actions"],
-        rewards=np.asarray(arrays["rewards"]), terminals=np.asarray(arrays["terminals"]),
-        episode_lengths=np.asarray(arrays["episode_lengths"]), success=None if success is None else np.asarray(success))
+        rewards=arrays["rewards"], terminals=arrays["terminals"],
+        episode_lengths=np.asarray(arrays["episode_lengths"]), success=success)
 
 
 def _write_cache(root: Path, key: str, raw: RawEpisodes) -> None:
