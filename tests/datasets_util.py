@@ -140,3 +140,32 @@ def make_d4rl_hdf5(path: str | Path, env_id: str = "HalfCheetah-v5", episodes: i
         if success:
             f["infos/goal_achieved"] = np.asarray(cols["success"])
     return path
+
+
+def make_task_standins(task_names: list[str], episodes: int = 2, steps: int = 20, seed: int = 0) -> list[str]:
+    """Stand-ins for the preferred datasets of registered tasks (e.g. every task of suites/antmaze.yaml).
+
+    Minari ids -> make_minari_standin; `d4rl/<name>` -> a D4RL HDF5 in $D4RL_DATASET_DIR; embedded ids ->
+    the real generator. Returns the references created (existing ones are left alone).
+    """
+    import os
+
+    from rlpd_cli.data.store import generate_dataset, resolve
+    from rlpd_cli.envs.registry import get_task
+
+    made = []
+    for name in task_names:
+        task = get_task(name)
+        for ref in (task.dataset_options[0] if task.dataset_options else ()):
+            if resolve(ref) is not None:
+                continue
+            if task.embedded:
+                generate_dataset(ref)
+            elif ref.startswith("d4rl/"):
+                target = Path(os.environ["D4RL_DATASET_DIR"]) / f"{ref.split('/', 1)[1]}.hdf5"
+                make_d4rl_hdf5(target, task.env_id, episodes=episodes, steps=steps, seed=seed,
+                               success=task.success_reward)
+            else:
+                make_minari_standin(ref, episodes=episodes, steps=steps, seed=seed)
+            made.append(ref)
+    return made

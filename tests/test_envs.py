@@ -295,3 +295,15 @@ def test_truncation_is_not_termination():
         if terminated or truncated:
             break
     assert terminated and not truncated
+
+
+def test_task_standins_cover_a_whole_suite(store):
+    from tests.datasets_util import make_task_standins
+
+    names = [n for n in task_names() if n.startswith("antmaze")] + ["door-binary", "walker2d-medium-replay"]
+    made = make_task_standins(names, episodes=1, steps=5)
+    assert len(made) == 6 + 2 + 1
+    for name in names:
+        task = get_task(name)
+        assert task.dataset_available
+        assert task.load_dataset().obs_dim == task.obs_dim
