@@ -19,7 +19,7 @@ app = typer.Typer(help="RLPD experiment runner: suites of tasks x seeds x varian
 data_app = typer.Typer(help="Offline datasets: list, download, import, generate.", no_args_is_help=True)
 app.add_typer(data_app, name="data")
 console = Console()
-err_console = Console(stderr=True)
+err_console = Console(stderr=True, soft_wrap=True)
 
 EMBEDDED_SUITES = Path(__file__).resolve().parent.parent / "suites"
 QUICKSTART = EMBEDDED_SUITES / "quickstart.yaml"

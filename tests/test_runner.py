@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
@@ -22,18 +21,20 @@ TINY_AGENT = "{hidden_dim: 16, ensemble_size: 2, num_min_qs: 2, utd: 2, batch_si
 
 
 def tiny_suite(tmp_path: Path, name: str = "tiny", steps: int = 300, variants: str = "rlpd: {}",
-               seeds: int = 1, extra: str = "") -> Path:
+               seeds: int = 1, task: str = "pointmaze-umaze") -> Path:
+    """A real suite, sized for seconds: 2 tiny critics, UTD 2, evaluation every 150 steps."""
     path = tmp_path / f"{name}.yaml"
-    path.write_text(textwrap.dedent(f"""\
-        name: {name}
-        seeds: {seeds}
-        budget: {{steps: {steps}, start_training: 100, eval_every: 150, eval_episodes: 2, log_every: 50,
-                 checkpoint_every: 100}}
-        agent: {TINY_AGENT}
-        tasks: [pointmaze-umaze]
-        variants:
-          {variants}
-        """) + extra)
+    lines = [
+        f"name: {name}",
+        f"seeds: {seeds}",
+        f"budget: {{steps: {steps}, start_training: 100, eval_every: 150, eval_episodes: 2, log_every: 50, "
+        "checkpoint_every: 100}",
+        f"agent: {TINY_AGENT}",
+        f"tasks: [{task}]",
+        "variants:",
+        *[f"  {v.strip()}" for v in variants.split("\n")],
+    ]
+    path.write_text("\n".join(lines) + "\n")
     return path
 
 
@@ -133,11 +134,7 @@ def test_ctrl_c_interrupts_and_the_same_command_resumes(tmp_path, minari_store):
 
 def test_diverging_run_is_recorded_with_its_step(tmp_path, minari_store):
     out = tmp_path / "out"
-    extra = ""
-    suite = tiny_suite(tmp_path, steps=400, extra=extra)
-    text = suite.read_text().replace("tasks: [pointmaze-umaze]",
-                                     "tasks:\n  - {name: pointmaze-umaze, reward_scale: 1.0e+38}")
-    suite.write_text(text)
+    suite = tiny_suite(tmp_path, steps=400, task="{name: pointmaze-umaze, reward_scale: 1.0e+38}")
     result = rlpd("run", str(suite), "--out", str(out))
     assert result.returncode != 0
     (status,) = statuses(out).values()
