@@ -209,10 +209,22 @@ def test_offline_observations_are_memory_mapped_and_cached(store):
     assert isinstance(first.observations, np.memmap) and first.observations.dtype == np.float32
     cache = store / "minari" / "D4RL/pen/human-v2" / "rlpd_cache"
     assert (cache / "observations.npy").is_file()
+    built = (cache / "meta.json").stat().st_mtime_ns
     again = load_raw(["D4RL/pen/human-v2"], "t")
+    assert (cache / "meta.json").stat().st_mtime_ns == built  # a hit, not a rebuild
     assert isinstance(again.observations, np.memmap)
     assert np.array_equal(np.asarray(first.observations), np.asarray(again.observations))
     assert first.success is not None and first.success.shape == (20,)
+
+
+def test_concurrent_first_loads_build_the_cache_once(store):
+    make_d4rl_hdf5(store / "d4rl" / "hopper-medium-v2.hdf5", "Hopper-v5", episodes=2, steps=10)
+    code = ("from rlpd_cli.data.store import load_raw; import numpy as np; "
+            "r = load_raw(['d4rl/hopper-medium-v2'], 't'); print(isinstance(r.observations, np.memmap), r.size)")
+    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True) for _ in range(3)]
+    outs = [p.communicate(timeout=120)[0].strip() for p in procs]
+    assert outs == ["True 20"] * 3
+    assert not list((store / "d4rl" / ".rlpd-cache").glob(".*.tmp-*"))  # no leftovers
 
 
 def test_cache_is_rebuilt_when_the_source_changes(store):

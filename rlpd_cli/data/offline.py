@@ -13,12 +13,14 @@ transition) and are materialized in RAM after the task's training-reward transfo
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import os
 import shutil
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -184,7 +186,8 @@ def _fingerprint(paths: list[Path]) -> str:
     for p in paths:
         files = sorted(p.rglob("*")) if p.is_dir() else [p]
         for f in files:
-            if f.is_file() and "rlpd_cache" not in f.parts:
+            # Our own cache and lock files (rlpd_cache/, .rlpd_cache.lock) are not part of the source.
+            if f.is_file() and "rlpd_cache" not in f.parts and not f.name.startswith("."):
                 st = f.stat()
                 parts.append(f"{f}:{st.st_size}:{st.st_mtime_ns}")
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:16]
@@ -201,12 +204,43 @@ def cached_episodes(cache_dir: Path, sources: list[Path], build: Callable[[], Ra
     half-written cache. An unwritable `cache_dir` falls back to RLPD_CACHE_DIR (~/.cache/rlpd).
     """
     key = _fingerprint(sources)
-    for root in (cache_dir, user_cache_root() / hashlib.sha256(str(cache_dir).encode()).hexdigest()[:16]):
+    roots = (cache_dir, user_cache_root() / hashlib.sha256(str(cache_dir).encode()).hexdigest()[:16])
+    for root in roots:
         hit = _open_cache(root, key)
         if hit is not None:
             return hit
+    # Workers starting together: one builds, the others wait and then open its cache.
+    with _build_lock(roots):
+        for root in roots:
+            hit = _open_cache(root, key)
+            if hit is not None:
+                return hit
+        return _build_and_write(roots, key, build)
+
+
+@contextlib.contextmanager
+def _build_lock(roots: tuple[Path, ...]) -> Iterator[None]:
+    for root in roots:
+        try:
+            root.parent.mkdir(parents=True, exist_ok=True)
+            handle = open(root.parent / f".{root.name}.lock", "w")
+            break
+        except OSError:
+            continue
+    else:
+        yield
+        return
+    with handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _build_and_write(roots: tuple[Path, ...], key: str, build: Callable[[], RawEpisodes]) -> RawEpisodes:
     raw = build()
-    for root in (cache_dir, user_cache_root() / hashlib.sha256(str(cache_dir).encode()).hexdigest()[:16]):
+    for root in roots:
         try:
             _write_cache(root, key, raw)
         except OSError:
