@@ -1,0 +1,52 @@
+"""Save and restore the complete learner state (params, optimiser states, targets, key, counters)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+from flax import serialization
+
+from rlpd_cli.agents.sac import Agent
+from rlpd_cli.errors import RlpdError
+
+FORMAT_VERSION = 1
+
+
+class CheckpointError(RlpdError):
+    """A checkpoint that does not belong to this agent config (or is not an agent checkpoint at all)."""
+
+
+def save_agent(agent: Agent, path: Path) -> None:
+    """Write `agent` to `path` as msgpack, atomically (a crash leaves the previous file intact)."""
+    path = Path(path)
+    payload = {
+        "format_version": FORMAT_VERSION,
+        "config": agent.config.model_dump_json(),
+        "dims": [agent.obs_dim, agent.act_dim],
+        "state": serialization.to_state_dict(jax.device_get(agent)),
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(serialization.msgpack_serialize(payload))
+    os.replace(tmp, path)
+
+
+def load_agent(template: Agent, path: Path) -> Agent:
+    """Restore an agent saved by `save_agent` into `template` (create_agent with the same config and dims)."""
+    path = Path(path)
+    try:
+        payload = serialization.msgpack_restore(path.read_bytes())
+    except (OSError, ValueError) as exc:
+        raise CheckpointError(f"{path}: cannot read agent checkpoint ({exc})") from None
+    if not isinstance(payload, dict) or payload.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(f"{path}: not an agent checkpoint of format {FORMAT_VERSION}")
+    if payload["config"] != template.config.model_dump_json() or \
+            list(payload["dims"]) != [template.obs_dim, template.act_dim]:
+        raise CheckpointError(f"{path}: saved with a different agent config or obs/act dims",
+                              hint="resume with the run's own run.json, or start a new run")
+    agent = serialization.from_state_dict(template, payload["state"])
+    # Same dtypes as the template (no recompiles), as device arrays (so `update` can donate them).
+    return jax.tree.map(lambda ref, x: jnp.asarray(x, dtype=ref.dtype), template, agent)

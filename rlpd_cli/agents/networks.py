@@ -1,0 +1,119 @@
+"""Networks of the RLPD learner: MLP (optional LayerNorm / dropout), critic ensemble, tanh-Gaussian policy.
+
+Layout follows the reference implementation (ikostrikov/rlpd): hidden blocks Dense → [Dropout] →
+[LayerNorm] → ReLU (the DroQ order), LayerNorm only in the critic, every block activated.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+# The reference uses orthogonal(√2) kernels. On this 2-core CPU, a jitted init with two batched
+# orthogonal inits (two LAPACK QRs that XLA runs concurrently) deadlocks (it completes under `taskset -c 0`),
+# so we use He initialisation, the same per-entry variance 2/fan_in for square layers, with no QR.
+default_init = nn.initializers.variance_scaling(2.0, "fan_in", "truncated_normal")
+
+LOG_STD_MIN = -20.0  # reference Normal(log_std_min=-20, log_std_max=2), clipped
+LOG_STD_MAX = 2.0
+
+
+class MLP(nn.Module):
+    """`len(hidden_dims)` blocks of Dense → [Dropout] → [LayerNorm] → ReLU (every block activated)."""
+
+    hidden_dims: Sequence[int]
+    layer_norm: bool = False
+    dropout_rate: float = 0.0
+
+    @nn.compact
+    def __call__(self, x: jax.Array, training: bool = False) -> jax.Array:
+        for size in self.hidden_dims:
+            x = nn.Dense(size, kernel_init=default_init)(x)
+            if self.dropout_rate > 0:
+                # DroQ (Hiraoka et al. 2022): dropout before LayerNorm, active whenever the critic trains.
+                x = nn.Dropout(rate=self.dropout_rate)(x, deterministic=not training)
+            if self.layer_norm:
+                x = nn.LayerNorm()(x)
+            x = nn.relu(x)
+        return x
+
+
+class Critic(nn.Module):
+    """Q_θ(s, a): an MLP on [s, a] with a scalar head."""
+
+    hidden_dims: Sequence[int]
+    layer_norm: bool = False
+    dropout_rate: float = 0.0
+
+    @nn.compact
+    def __call__(self, observations: jax.Array, actions: jax.Array, training: bool = False) -> jax.Array:
+        x = jnp.concatenate([observations, actions], axis=-1)
+        x = MLP(self.hidden_dims, self.layer_norm, self.dropout_rate)(x, training)
+        return nn.Dense(1, kernel_init=default_init)(x)[..., 0]
+
+
+class CriticEnsemble(nn.Module):
+    """E critics with stacked params (leading axis E): one `nn.vmap` over `Critic`, outputs [E, ...].
+
+    The same module with `num=Z` evaluates a gathered subset of E target critics (Algorithm 1, line 15).
+    """
+
+    num: int
+    hidden_dims: Sequence[int]
+    layer_norm: bool = False
+    dropout_rate: float = 0.0
+
+    @nn.compact
+    def __call__(self, observations: jax.Array, actions: jax.Array, training: bool = False) -> jax.Array:
+        ensemble = nn.vmap(
+            Critic,
+            variable_axes={"params": 0},
+            split_rngs={"params": True, "dropout": True},
+            in_axes=None,
+            out_axes=0,
+            axis_size=self.num,
+        )
+        return ensemble(self.hidden_dims, self.layer_norm, self.dropout_rate, name="critic")(
+            observations, actions, training)
+
+
+class TanhNormalPolicy(nn.Module):
+    """π_φ(·|s) = tanh(N(μ_φ(s), σ_φ(s)²)); returns (μ, log σ) with log σ state-dependent and clipped."""
+
+    act_dim: int
+    hidden_dims: Sequence[int]
+
+    @nn.compact
+    def __call__(self, observations: jax.Array) -> tuple[jax.Array, jax.Array]:
+        x = MLP(self.hidden_dims)(observations)
+        mean = nn.Dense(self.act_dim, kernel_init=default_init, name="mean")(x)
+        log_std = nn.Dense(self.act_dim, kernel_init=default_init, name="log_std")(x)
+        return mean, jnp.clip(log_std, LOG_STD_MIN, LOG_STD_MAX)
+
+
+class Temperature(nn.Module):
+    """α = exp(log α): log-parameterised so α stays positive; starts at `init_temperature`."""
+
+    init_temperature: float = 1.0
+
+    @nn.compact
+    def __call__(self) -> jax.Array:
+        log_alpha = self.param("log_temperature",
+                               lambda _: jnp.full((), jnp.log(self.init_temperature), jnp.float32))
+        return jnp.exp(log_alpha)
+
+
+def sample_tanh_normal(key: jax.Array, mean: jax.Array, log_std: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """ã = tanh(u), u = μ + σ·ε; returns (ã, log π(ã|s)) with the tanh change of variables.
+
+    log π(ã|s) = Σ_j [log N(u_j; μ_j, σ_j) − log(1 − tanh²(u_j))], and
+    log(1 − tanh² u) = 2·(log 2 − u − softplus(−2u)) (stable for large |u|).
+    """
+    eps = jax.random.normal(key, mean.shape, mean.dtype)
+    u = mean + jnp.exp(log_std) * eps
+    log_normal = -0.5 * eps**2 - log_std - 0.5 * jnp.log(2.0 * jnp.pi)
+    log_det = 2.0 * (jnp.log(2.0) - u - jax.nn.softplus(-2.0 * u))
+    return jnp.tanh(u), jnp.sum(log_normal - log_det, axis=-1)

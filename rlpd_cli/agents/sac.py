@@ -1,0 +1,299 @@
+"""The RLPD learner (Ball et al. 2023, Algorithm 1): SAC with a large critic ensemble, random-subset
+targets, LayerNorm critics and a high update-to-data ratio. Its config makes it RLPD, SACfD, plain SAC
+or an ablation; nothing here knows about files, YAML or environments.
+
+One env step = one jitted `update`: U critic steps in a `lax.scan` (each with fresh target subset and a
+Polyak step), then one actor and one temperature step on the last minibatch.
+
+Symbols: s, a, r, s' a transition; mask = 0 only on true termination; θ_i / θ'_i critic / target params
+(i = 1..E); Z a random subset of num_min_qs target critics; φ actor params; α temperature; γ discount;
+τ the Polyak rate, θ' ← (1 − τ)·θ' + τ·θ. (Table 1's "EMA weight ρ = 0.005" is this τ: Algorithm 1
+writes θ' ← ρθ' + (1 − ρ)θ, but the reference moves the target by 0.005 of the online params per step.)
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+
+from rlpd_cli.agents.networks import CriticEnsemble, TanhNormalPolicy, Temperature, sample_tanh_normal
+from rlpd_cli.specs import AgentConfig
+
+Params = Any
+Batch = dict[str, jax.Array]
+BATCH_KEYS = ("observations", "actions", "rewards", "masks", "next_observations")
+
+
+class TrainState(struct.PyTreeNode):
+    """Parameters and their optimiser state (the optimiser itself is rebuilt from the config)."""
+
+    params: Params
+    opt_state: optax.OptState
+
+
+class Agent(struct.PyTreeNode):
+    """The whole learner state as one immutable pytree. `config`, `obs_dim`, `act_dim` are static."""
+
+    actor: TrainState
+    critic: TrainState
+    target_critic: TrainState  # params only; opt_state is () (targets move by Polyak averaging)
+    temperature: TrainState
+    rng: jax.Array  # uint32[2] raw key, so checkpoints are plain arrays
+    step: jax.Array  # int32: number of `update` calls (env steps trained on)
+    critic_step: jax.Array  # int32: number of critic gradient steps (= U · step)
+    config: AgentConfig = struct.field(pytree_node=False)
+    obs_dim: int = struct.field(pytree_node=False)
+    act_dim: int = struct.field(pytree_node=False)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Networks and optimisers, built once per (config, act_dim) and shared by every agent with that config
+# ---------------------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Nets:
+    actor: TanhNormalPolicy
+    critic: CriticEnsemble  # E members
+    target_subset: CriticEnsemble  # the same critic with Z members: evaluates gathered target params
+    temperature: Temperature
+    actor_tx: optax.GradientTransformation
+    critic_tx: optax.GradientTransformation
+    temp_tx: optax.GradientTransformation
+    target_entropy: float
+
+
+def weight_decay_mask(params: Params) -> Params:
+    """True for Dense kernels only: biases and LayerNorm scales/biases are not decayed."""
+    return jax.tree_util.tree_map_with_path(lambda path, _: getattr(path[-1], "key", None) == "kernel", params)
+
+
+@functools.cache
+def networks(config: AgentConfig, act_dim: int) -> Nets:
+    hidden = (config.hidden_dim,) * config.num_layers
+    critic_kwargs = dict(hidden_dims=hidden, layer_norm=config.critic_layer_norm,
+                         dropout_rate=config.critic_dropout)
+    if config.critic_weight_decay > 0:
+        critic_tx = optax.adamw(config.critic_lr, weight_decay=config.critic_weight_decay, mask=weight_decay_mask)
+    else:
+        critic_tx = optax.adam(config.critic_lr)
+    target_entropy = config.target_entropy if config.target_entropy is not None else -act_dim / 2
+    return Nets(
+        actor=TanhNormalPolicy(act_dim, hidden),
+        critic=CriticEnsemble(config.ensemble_size, **critic_kwargs),
+        target_subset=CriticEnsemble(config.num_min_qs, **critic_kwargs),
+        temperature=Temperature(config.init_temperature),
+        actor_tx=optax.adam(config.actor_lr),
+        critic_tx=critic_tx,
+        temp_tx=optax.adam(config.temp_lr),
+        target_entropy=float(target_entropy),
+    )
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _init(config: AgentConfig, obs_dim: int, act_dim: int, key: jax.Array) -> dict[str, Any]:
+    nets = networks(config, act_dim)
+    key, k_actor, k_critic, k_temp = jax.random.split(key, 4)
+    obs = jnp.zeros((1, obs_dim), jnp.float32)
+    act = jnp.zeros((1, act_dim), jnp.float32)
+    actor = nets.actor.init(k_actor, obs)["params"]
+    critic = nets.critic.init(k_critic, obs, act)["params"]
+    temp = nets.temperature.init(k_temp)["params"]
+    return dict(
+        actor=TrainState(actor, nets.actor_tx.init(actor)),
+        critic=TrainState(critic, nets.critic_tx.init(critic)),
+        # θ'_i = θ_i (a copy: the update donates its input, so no buffer may appear twice)
+        target_critic=TrainState(jax.tree.map(jnp.copy, critic), ()),
+        temperature=TrainState(temp, nets.temp_tx.init(temp)),
+        rng=key,
+        step=jnp.zeros((), jnp.int32),
+        critic_step=jnp.zeros((), jnp.int32),
+    )
+
+
+def create_agent(config: AgentConfig, obs_dim: int, act_dim: int, seed: int) -> Agent:
+    """A fresh agent; the same (config, dims, seed) always gives the same parameters."""
+    state = _init(config, obs_dim, act_dim, jax.random.PRNGKey(seed))
+    return Agent(**state, config=config, obs_dim=obs_dim, act_dim=act_dim)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The math
+# ---------------------------------------------------------------------------------------------------------
+
+def sample_critic_subset(key: jax.Array, ensemble_size: int, num_min_qs: int) -> jax.Array:
+    """Z: `num_min_qs` distinct indices drawn uniformly from {0, …, E−1} (Algorithm 1, line 15)."""
+    return jax.random.choice(key, ensemble_size, shape=(num_min_qs,), replace=False)
+
+
+def td_target(rewards: jax.Array, masks: jax.Array, next_qs: jax.Array, next_log_probs: jax.Array,
+              discount: float, temperature: jax.Array, backup_entropy: bool) -> jax.Array:
+    """y = r + γ·mask·(min_{i∈Z} Q'_i(s', ã') − α·log π(ã'|s')); the entropy term only if backup_entropy.
+
+    next_qs: [Z, B] target-critic values of the subset; rewards, masks, next_log_probs: [B].
+    (Algorithm 1 line 17 prints "+ γα log π"; the soft Bellman backup subtracts it, as the reference does.)
+    """
+    next_v = next_qs.min(axis=0)
+    if backup_entropy:
+        next_v = next_v - temperature * next_log_probs
+    return rewards + discount * masks * next_v
+
+
+def critic_step(nets: Nets, config: AgentConfig, critic: TrainState, target: TrainState, actor_params: Params,
+                alpha: jax.Array, batch: Batch, key: jax.Array) -> tuple[TrainState, TrainState, dict[str, jax.Array]]:
+    """One critic gradient step on every ensemble member, then θ'_i ← (1−τ)·θ'_i + τ·θ_i."""
+    k_pi, k_subset, k_drop_target, k_drop = jax.random.split(key, 4)
+    # DroQ keeps dropout on whenever the critic is trained, the target computation included.
+    training = config.critic_dropout > 0
+
+    # ã' ~ π_φ(·|s')
+    mean, log_std = nets.actor.apply({"params": actor_params}, batch["next_observations"])
+    next_actions, next_log_probs = sample_tanh_normal(k_pi, mean, log_std)
+    # min over a fresh random subset Z of the *current* target critics (gathered: only Z forward passes)
+    subset = sample_critic_subset(k_subset, config.ensemble_size, config.num_min_qs)
+    subset_params = jax.tree.map(lambda p: p[subset], target.params)
+    next_qs = nets.target_subset.apply({"params": subset_params}, batch["next_observations"], next_actions,
+                                       training, rngs={"dropout": k_drop_target})
+    y = td_target(batch["rewards"], batch["masks"], next_qs, next_log_probs, config.discount, alpha,
+                  config.backup_entropy)
+    y = jax.lax.stop_gradient(y)
+
+    def loss_fn(params: Params) -> tuple[jax.Array, jax.Array]:
+        # L = mean_{i, b} (y_b − Q_{θ_i}(s_b, a_b))²   (the reference averages over the ensemble too)
+        qs = nets.critic.apply({"params": params}, batch["observations"], batch["actions"], training,
+                               rngs={"dropout": k_drop})
+        return jnp.mean((qs - y[None]) ** 2), qs
+
+    (loss, qs), grads = jax.value_and_grad(loss_fn, has_aux=True)(critic.params)
+    updates, opt_state = nets.critic_tx.update(grads, critic.opt_state, critic.params)
+    params = optax.apply_updates(critic.params, updates)
+    target = target.replace(params=optax.incremental_update(params, target.params, config.tau))
+    info = {"critic_loss": loss, "q_mean": qs.mean(), "q_max": qs.max(), "target_q_mean": y.mean()}
+    return TrainState(params, opt_state), target, info
+
+
+def actor_step(nets: Nets, config: AgentConfig, actor: TrainState, temperature: TrainState, critic_params: Params,
+               batch: Batch, key: jax.Array) -> tuple[TrainState, TrainState, dict[str, jax.Array]]:
+    """max_φ E[(1/E)·Σ_i Q_{θ_i}(s, ã) − α·log π_φ(ã|s)], then min_α α·(H(π) − H̄) (log-parameterised α)."""
+    k_pi, k_drop = jax.random.split(key)
+    training = config.critic_dropout > 0
+    alpha = nets.temperature.apply({"params": temperature.params})
+
+    def actor_loss_fn(params: Params) -> tuple[jax.Array, jax.Array]:
+        mean, log_std = nets.actor.apply({"params": params}, batch["observations"])
+        actions, log_probs = sample_tanh_normal(k_pi, mean, log_std)
+        qs = nets.critic.apply({"params": critic_params}, batch["observations"], actions, training,
+                               rngs={"dropout": k_drop})
+        # the mean over *all* E critics, not the subset minimum (Algorithm 1, line 24)
+        return jnp.mean(alpha * log_probs - qs.mean(axis=0)), -log_probs.mean()
+
+    (actor_loss, entropy), grads = jax.value_and_grad(actor_loss_fn, has_aux=True)(actor.params)
+    updates, opt_state = nets.actor_tx.update(grads, actor.opt_state, actor.params)
+    actor = TrainState(optax.apply_updates(actor.params, updates), opt_state)
+
+    def temp_loss_fn(params: Params) -> jax.Array:
+        # ∂/∂log α = α·(H − H̄): α grows while the entropy H is below the target H̄
+        return nets.temperature.apply({"params": params}) * (entropy - nets.target_entropy)
+
+    temp_loss, grads = jax.value_and_grad(temp_loss_fn)(temperature.params)
+    updates, opt_state = nets.temp_tx.update(grads, temperature.opt_state, temperature.params)
+    temperature = TrainState(optax.apply_updates(temperature.params, updates), opt_state)
+    info = {"actor_loss": actor_loss, "entropy": entropy, "temperature": alpha, "temperature_loss": temp_loss}
+    return actor, temperature, info
+
+
+def update_keys(rng: jax.Array, utd: int) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(next agent key, U critic-step keys, actor key) — exposed so tests can replay an update by hand."""
+    rng, critic_key, actor_key = jax.random.split(rng, 3)
+    return rng, jax.random.split(critic_key, utd), actor_key
+
+
+@functools.partial(jax.jit, donate_argnums=0)
+def update(agent: Agent, batch: Batch) -> tuple[Agent, dict[str, jax.Array]]:
+    """One env step of training: U critic steps (lax.scan over the leading axis of `batch`), then actor + α.
+
+    batch: observations [U,B,obs], actions [U,B,act], rewards [U,B], masks [U,B], next_observations [U,B,obs].
+    The agent is donated: do not use the agent you passed in afterwards, only the returned one.
+    The actor and temperature step use the last minibatch, as the reference does: a fresh, independent
+    batch at no extra cost (all U·B rows would make the actor step U× dearer for a lower-variance gradient).
+    """
+    config = agent.config
+    nets = networks(config, agent.act_dim)
+    batch = {k: jnp.asarray(batch[k], jnp.float32) for k in BATCH_KEYS}
+    rng, step_keys, actor_key = update_keys(agent.rng, config.utd)
+    alpha = nets.temperature.apply({"params": agent.temperature.params})
+
+    def body(carry, xs):
+        critic, target = carry
+        minibatch, key = xs
+        critic, target, info = critic_step(nets, config, critic, target, agent.actor.params, alpha, minibatch, key)
+        return (critic, target), info
+
+    (critic, target), infos = jax.lax.scan(body, (agent.critic, agent.target_critic), (batch, step_keys))
+    last = jax.tree.map(lambda x: x[-1], batch)
+    actor, temperature, actor_info = actor_step(nets, config, agent.actor, agent.temperature, critic.params,
+                                                last, actor_key)
+    metrics = {
+        "critic_loss": infos["critic_loss"].mean(),
+        "q_mean": infos["q_mean"].mean(),
+        "q_max": infos["q_max"].max(),
+        "target_q_mean": infos["target_q_mean"].mean(),
+        **actor_info,
+    }
+    new_agent = agent.replace(actor=actor, critic=critic, target_critic=target, temperature=temperature, rng=rng,
+                              step=agent.step + 1, critic_step=agent.critic_step + config.utd)
+    return new_agent, {k: v.astype(jnp.float32) for k, v in metrics.items()}
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Acting
+# ---------------------------------------------------------------------------------------------------------
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _sample(config: AgentConfig, act_dim: int, actor_params: Params, rng: jax.Array,
+            observations: jax.Array) -> tuple[jax.Array, jax.Array]:
+    rng, key = jax.random.split(rng)
+    mean, log_std = networks(config, act_dim).actor.apply({"params": actor_params}, observations)
+    actions, _ = sample_tanh_normal(key, mean, log_std)
+    return rng, actions
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _mode(config: AgentConfig, act_dim: int, actor_params: Params, observations: jax.Array) -> jax.Array:
+    mean, _ = networks(config, act_dim).actor.apply({"params": actor_params}, observations)
+    return jnp.tanh(mean)
+
+
+def _as_batch(observations: np.ndarray | jax.Array) -> tuple[jax.Array, bool]:
+    obs = jnp.asarray(observations, jnp.float32)
+    return (obs[None], True) if obs.ndim == 1 else (obs, False)
+
+
+def sample_actions(agent: Agent, observations: np.ndarray) -> tuple[Agent, np.ndarray]:
+    """ã ~ π(·|s) for [obs] or [N, obs]; returns the agent with its key advanced."""
+    obs, single = _as_batch(observations)
+    rng, actions = _sample(agent.config, agent.act_dim, agent.actor.params, agent.rng, obs)
+    actions = np.asarray(actions)
+    return agent.replace(rng=rng), (actions[0] if single else actions)
+
+
+def eval_actions(agent: Agent, observations: np.ndarray) -> np.ndarray:
+    """The deterministic action tanh(μ(s)) for [obs] or [N, obs]."""
+    obs, single = _as_batch(observations)
+    actions = np.asarray(_mode(agent.config, agent.act_dim, agent.actor.params, obs))
+    return actions[0] if single else actions
+
+
+def param_count(params: Params) -> int:
+    return int(sum(np.prod(p.shape) for p in jax.tree.leaves(params)))
+
+
+__all__ = ["Agent", "TrainState", "create_agent", "update", "sample_actions", "eval_actions", "td_target",
+           "sample_critic_subset", "critic_step", "actor_step", "update_keys", "networks", "weight_decay_mask",
+           "param_count"]
