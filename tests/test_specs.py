@@ -85,7 +85,7 @@ def test_num_min_qs_cannot_exceed_ensemble(tmp_path):
 
 
 def test_unknown_task_suggests_close_match(tmp_path):
-    path = write(tmp_path, GOOD.replace("tasks: [pointmaze-umaze]", "tasks:\n  - antmaze-umaze-divers"))
+    path = write(tmp_path, GOOD.replace("tasks: [pointmaze-umaze]", "tasks:\n      - antmaze-umaze-divers"))
     with pytest.raises(SuiteError) as exc:
         load_suite(path)
     msg = str(exc.value)
