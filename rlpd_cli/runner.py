@@ -111,13 +111,15 @@ def default_workers(backend: str) -> int:
 
 
 def plan_table(suite: Suite, runs: list[PlannedRun], out: Path) -> Table:
-    table = Table(title=f"Suite {suite.name}: {len(runs)} planned run(s) (dry run: nothing written)")
+    table = Table(title=f"Suite {suite.name}: {len(runs)} planned run(s) (dry run: nothing written)",
+                  caption=f"run dirs are relative to {Path(out) / suite.name}")
     for col in ("task", "variant", "seed", "steps", "run dir", "state"):
         table.add_column(col, overflow="fold")
     for run in runs:
         state = run.state
         table.add_row(run.spec.task.name, run.spec.variant, str(run.spec.seed), f"{run.spec.budget.steps:,}",
-                      str(run.run_dir.path), "[green]done (skip)[/]" if state == "done" else state)
+                      str(run.run_dir.path.relative_to(Path(out) / suite.name)),
+                      "[green]done (skip)[/]" if state == "done" else state)
     return table
 
 
