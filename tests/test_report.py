@@ -324,3 +324,17 @@ def test_runs_without_evaluations_give_a_report_of_counts(tmp_path: Path) -> Non
     assert result.summary.empty
     assert any("not evaluated yet" in w for w in result.warnings)
     assert (result.out / "summary.md").exists()
+
+
+def test_resources_table_reports_wall_time_speed_and_memory(tmp_path: Path) -> None:
+    for seed, (wall, rss) in enumerate([(100.0, 700.0), (300.0, 900.0)]):
+        run = write_run(tmp_path, "s", "pointmaze-umaze", "rlpd", seed, STEPS, [0, 10, 20, 30, 40])
+        run.update_status(wall_time_s=wall, peak_rss_mb=rss)
+    result = build_report(tmp_path)
+    table = (result.out / "resources.csv").read_text().splitlines()
+    assert table[0].split(",")[:4] == ["task", "variant", "runs", "done"]
+    row = dict(zip(table[0].split(","), table[1].split(","), strict=True))
+    assert row["runs"] == "2" and float(row["wall_time_s_mean"]) == 200.0 and float(row["peak_rss_mb_max"]) == 900.0
+    # 40,000 steps in 100 s and in 300 s: mean of 400 and 133.3 steps/s
+    assert abs(float(row["env_steps_per_s_mean"]) - (400 + 40_000 / 300) / 2) < 1e-3
+    assert "| pointmaze-umaze | rlpd | 2 | 40,000 | 200 s / 300 s |" in (result.out / "resources.md").read_text()

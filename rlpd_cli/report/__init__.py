@@ -72,6 +72,7 @@ def build_report(results_dir: Path, out: Path | None = None, formats: Sequence[s
                                        out / "summary.md"))
     files.append(tables.write_latex(display, result.summary["scope"], " ".join(notes), out / "summary.tex"))
     files.append(_write_tidy(result.data, out / "data.csv"))
+    files += tables.write_resources(tables.resources_frame(collected.runs), out)
     files += Plotter(scores, out, formats, ref, seed=seed).all(collected.factors)
     result.files = files
     if console is not None:

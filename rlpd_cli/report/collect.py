@@ -147,9 +147,14 @@ def _read_meta(run: RunDir, rel: str, warnings: list[str]) -> dict[str, Any] | N
         "seed": seed, "run_id": str(spec.get("run_id", "")), "config_id": config_id(spec), "state": state,
         "in_progress": state in IN_PROGRESS, "status_step": status.get("step"), "error": status.get("error"),
         "updated_at": float(updated), "path": rel, "run_id_key": rel,
+        "wall_time_s": _num(status.get("wall_time_s")), "peak_rss_mb": _num(status.get("peak_rss_mb")),
         "factors": {factor_column(str(k)): str(v) for k, v in factors.items()} if isinstance(factors, dict) else {},
         "agent": spec.get("agent") if isinstance(spec.get("agent"), dict) else {},
     }
+
+
+def _num(value: Any) -> float:
+    return float(value) if isinstance(value, int | float) else float("nan")
 
 
 def _infer_levels(metas: list[dict[str, Any]], warnings: list[str]) -> None:

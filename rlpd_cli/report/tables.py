@@ -146,3 +146,47 @@ def print_report(console: Console, summary: pd.DataFrame, reference: str | None,
     console.print(f"[bold]{len(files)} files written:[/]")
     for f in files:
         console.print(f"  {f}", highlight=False)
+
+
+def resources_frame(runs: pd.DataFrame) -> pd.DataFrame:
+    """Per task x variant: wall time, env steps/s and peak memory of the runs (from status.json)."""
+    frame = runs.assign(steps=pd.to_numeric(runs["status_step"], errors="coerce"))
+    frame["env_steps_per_s"] = frame["steps"] / frame["wall_time_s"]
+    grouped = frame.groupby(["task", "variant"], sort=False)
+    return pd.DataFrame({
+        "runs": grouped.size(),
+        "done": grouped["state"].apply(lambda s: int((s == "done").sum())),
+        "steps": grouped["steps"].max(),
+        "wall_time_s_mean": grouped["wall_time_s"].mean(),
+        "wall_time_s_max": grouped["wall_time_s"].max(),
+        "env_steps_per_s_mean": grouped["env_steps_per_s"].mean(),
+        "peak_rss_mb_max": grouped["peak_rss_mb"].max(),
+    }).reset_index()
+
+
+def write_resources(frame: pd.DataFrame, out: Path) -> list[Path]:
+    """resources.csv and resources.md: what each group of runs cost on the machine that ran it."""
+    csv_path, md_path = out / "resources.csv", out / "resources.md"
+    frame.to_csv(csv_path, index=False, float_format="%.6g")
+    lines = ["# Resources", "",
+             "| task | variant | runs | steps | wall time per run (mean / max) | env steps/s (mean) | peak RSS (MB) |",
+             "|---|---|---|---|---|---|---|"]
+    for row in frame.itertuples(index=False):
+        lines.append(f"| {row.task} | {row.variant} | {row.runs} | {_fmt_int(row.steps)} | "
+                     f"{_fmt_s(row.wall_time_s_mean)} / {_fmt_s(row.wall_time_s_max)} | "
+                     f"{_fmt_num(row.env_steps_per_s_mean, 1)} | {_fmt_num(row.peak_rss_mb_max, 0)} |")
+    lines += ["", "Wall time includes evaluation; env steps/s = steps / wall time; peak RSS of the worker process."]
+    md_path.write_text("\n".join(lines) + "\n")
+    return [csv_path, md_path]
+
+
+def _fmt_int(v: float) -> str:
+    return "–" if v != v else f"{int(v):,}"
+
+
+def _fmt_s(v: float) -> str:
+    return "–" if v != v else f"{v:.0f} s"
+
+
+def _fmt_num(v: float, digits: int) -> str:
+    return "–" if v != v else f"{v:,.{digits}f}"
