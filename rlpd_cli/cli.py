@@ -10,6 +10,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from rlpd_cli.errors import RlpdError, SuiteError
@@ -121,7 +122,7 @@ def _execute(suite, runs, out: Path, **kw) -> None:
         for run in failed[:10]:
             status = run.run_dir.read_status()
             first = str(status.get("error") or "").strip().splitlines()
-            console.print(f"[red]{status.get('state')}[/] {run.label}: {first[-1] if first else ''}\n"
+            console.print(f"[red]{status.get('state')}[/] {escape(run.label)}: {escape(first[-1] if first else '')}\n"
                           f"  details: {run.run_dir.path / 'status.json'}, {run.run_dir.worker_log}")
         raise RlpdError(f"{len(failed)} run(s) did not finish",
                         hint="fix the cause and rerun the same command: finished runs are skipped")
@@ -160,7 +161,7 @@ def status(results_dir: Annotated[Path, typer.Argument(help="A results directory
         table.add_row(str(rd.path.relative_to(results_dir)), f"[{STYLE.get(state, '')}]{state}[/]",
                       f"{st.get('step', 0):,}/{st.get('total_steps', 0):,}",
                       f"{score:.1f}" if isinstance(score, int | float) else "-",
-                      fmt_duration(st.get("wall_time_s")), note[-1][:100] if note and state != "done" else "")
+                      fmt_duration(st.get("wall_time_s")), escape(note[-1][:100]) if note and state != "done" else "")
     console.print(table)
 
 
@@ -281,9 +282,9 @@ def main() -> None:
     except RlpdError as exc:
         if _debug["on"]:
             raise
-        err_console.print(f"[bold red]error:[/] {exc.message}", highlight=False)
+        err_console.print(f"[bold red]error:[/] {escape(exc.message)}", highlight=False)
         if exc.hint:
-            err_console.print(f"  [yellow]hint:[/] {exc.hint}", highlight=False)
+            err_console.print(f"  [yellow]hint:[/] {escape(exc.hint)}", highlight=False)
         sys.exit(exc.exit_code if not isinstance(exc, SuiteError) else 2)
     except KeyboardInterrupt:
         err_console.print("[yellow]interrupted[/]")
