@@ -277,3 +277,22 @@ def test_default_target_entropy_and_initial_temperature():
     agent = create_agent(TINY, OBS, ACT, seed=0)
     assert float(nets.temperature.apply({"params": agent.temperature.params})) == pytest.approx(0.1, rel=1e-6)
     assert sac.networks(TINY.model_copy(update={"target_entropy": -3.0}), ACT).target_entropy == -3.0
+
+
+def test_update_rejects_batch_of_wrong_shape():
+    agent = create_agent(TINY, OBS, ACT, seed=0)
+    batch = make_batch(TINY)
+    batch["rewards"] = batch["rewards"][:, :4]
+    with pytest.raises(ValueError, match=r"batch\['rewards'\] has shape \(3, 4\), expected \(3, 8\)"):
+        update(agent, batch)
+
+
+def test_cpu_xla_flags_merge_without_overriding_the_users():
+    from rlpd_cli.agents.xla_flags import CPU_XLA_FLAGS, apply_cpu_xla_flags
+
+    env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    merged = apply_cpu_xla_flags(env).split()
+    assert merged[0] == "--xla_force_host_platform_device_count=2" and set(CPU_XLA_FLAGS) <= set(merged)
+    name = CPU_XLA_FLAGS[0].split("=")[0]
+    env = {"XLA_FLAGS": f"{name}=dot"}
+    assert apply_cpu_xla_flags(env) == f"{name}=dot"  # the user's value wins

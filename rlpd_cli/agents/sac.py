@@ -214,6 +214,16 @@ def update_keys(rng: jax.Array, utd: int) -> tuple[jax.Array, jax.Array, jax.Arr
     return rng, jax.random.split(critic_key, utd), actor_key
 
 
+def _check_batch(batch: Batch, config: AgentConfig, obs_dim: int, act_dim: int) -> None:
+    u, b = config.utd, config.batch_size
+    expected = {"observations": (u, b, obs_dim), "actions": (u, b, act_dim), "rewards": (u, b), "masks": (u, b),
+                "next_observations": (u, b, obs_dim)}
+    for key, shape in expected.items():
+        if batch[key].shape != shape:
+            raise ValueError(f"update: batch[{key!r}] has shape {batch[key].shape}, expected {shape} "
+                             f"([utd, batch_size, ...] = [{u}, {b}, ...])")
+
+
 @functools.partial(jax.jit, donate_argnums=0)
 def update(agent: Agent, batch: Batch) -> tuple[Agent, dict[str, jax.Array]]:
     """One env step of training: U critic steps (lax.scan over the leading axis of `batch`), then actor + α.
@@ -226,6 +236,7 @@ def update(agent: Agent, batch: Batch) -> tuple[Agent, dict[str, jax.Array]]:
     config = agent.config
     nets = networks(config, agent.act_dim)
     batch = {k: jnp.asarray(batch[k], jnp.float32) for k in BATCH_KEYS}
+    _check_batch(batch, config, agent.obs_dim, agent.act_dim)  # shapes are static: this runs at trace time
     rng, step_keys, actor_key = update_keys(agent.rng, config.utd)
     alpha = nets.temperature.apply({"params": agent.temperature.params})
 

@@ -1,0 +1,205 @@
+"""Learner throughput: seconds per env step of `rlpd_cli.agents.update`, against a same-run matmul ceiling.
+
+    python benchmarks/learner_throughput.py --config antmaze            # readable table
+    python benchmarks/learner_throughput.py --config sac --json         # last line: one JSON object
+
+One env step = one jitted `update` (U critic steps + one actor/temperature step). The ceiling is a jitted
+batched fp32 matmul of the ensemble's hidden-layer shape, 10 × (256×256 @ 256×256), measured in the same
+process, right before every timed update call (other processes share these cores), and we print the update's
+achieved GFLOP/s (FLOPs counted analytically, see `update_flops`) as a fraction of it: the median of the
+per-pair ratios. Recompiles are counted with a
+`jax.monitoring` listener on backend compiles plus the jitted function's cache size.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from rlpd_cli.agents.xla_flags import CPU_XLA_FLAGS  # noqa: E402  (jax is imported, its backend not started)
+
+
+def _preparse_xla_flags(argv: list[str]) -> None:
+    """XLA reads XLA_FLAGS when its backend starts, so this runs before any jax computation."""
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--xla-flags", default=None)
+    known, _ = pre.parse_known_args(argv)
+    flags = " ".join(CPU_XLA_FLAGS) if known.xla_flags is None else known.xla_flags
+    os.environ["XLA_FLAGS"] = " ".join(x for x in (os.environ.get("XLA_FLAGS", ""), flags) if x)
+
+
+_preparse_xla_flags(sys.argv[1:])
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from rlpd_cli.agents import create_agent, sac  # noqa: E402
+from rlpd_cli.specs import AgentConfig  # noqa: E402
+
+# (obs_dim, act_dim, AgentConfig overrides). Paper Table 1 + Table 2; "sac" is the algo preset "sac".
+CONFIGS: dict[str, tuple[int, int, dict]] = {
+    "antmaze": (29, 8, dict(ensemble_size=10, num_min_qs=1, num_layers=3, backup_entropy=False)),
+    "locomotion": (17, 6, dict(ensemble_size=10, num_min_qs=2, num_layers=2, backup_entropy=True)),
+    "adroit": (39, 28, dict(ensemble_size=10, num_min_qs=2, num_layers=3, backup_entropy=False)),
+    "sac": (17, 6, dict(ensemble_size=2, num_min_qs=2, num_layers=2, critic_layer_norm=False, utd=1,
+                        backup_entropy=True, offline_ratio=0.0)),
+}
+
+_compiles: list[float] = []
+
+
+def _on_event(event: str, duration: float, **_: object) -> None:
+    if event == "/jax/core/compile/backend_compile_duration":
+        _compiles.append(duration)
+
+
+jax.monitoring.register_event_duration_secs_listener(_on_event)
+
+
+def update_flops(config: AgentConfig, obs_dim: int, act_dim: int) -> float:
+    """Matmul FLOPs of one `update` (2 per multiply-add; elementwise work is not counted).
+
+    Per critic step: actor forward on s' (B rows), Z target critics forward, E critics forward + backward
+    (≈ 3× forward). Actor step: actor forward + backward (3×), E critics forward + backward to the actions
+    only (no weight gradients: ≈ 2× forward).
+    """
+    h, n, b = config.hidden_dim, config.num_layers, config.batch_size
+    critic = (obs_dim + act_dim) * h + (n - 1) * h * h + h
+    actor = obs_dim * h + (n - 1) * h * h + h * 2 * act_dim
+    per_critic_step = 2 * b * (actor + config.num_min_qs * critic + 3 * config.ensemble_size * critic)
+    actor_step = 2 * b * (3 * actor + 2 * config.ensemble_size * critic)
+    return float(config.utd * per_critic_step + actor_step)
+
+
+def random_batch(config: AgentConfig, obs_dim: int, act_dim: int, seed: int) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    u, b = config.utd, config.batch_size
+    return {
+        "observations": rng.normal(size=(u, b, obs_dim)).astype(np.float32),
+        "actions": rng.uniform(-1, 1, size=(u, b, act_dim)).astype(np.float32),
+        "rewards": rng.normal(size=(u, b)).astype(np.float32),
+        "masks": (rng.uniform(size=(u, b)) > 0.01).astype(np.float32),
+        "next_observations": rng.normal(size=(u, b, obs_dim)).astype(np.float32),
+    }
+
+
+def ceiling_fn():
+    """10 × (256×256 @ 256×256) fp32, one jitted batched matmul: the ensemble's hidden-layer shape."""
+    a = jax.random.normal(jax.random.PRNGKey(0), (10, 256, 256), jnp.float32)
+    w = jax.random.normal(jax.random.PRNGKey(1), (10, 256, 256), jnp.float32)
+    f = jax.jit(lambda a, w: jnp.einsum("ebi,eio->ebo", a, w))
+    f(a, w).block_until_ready()
+    return lambda: f(a, w).block_until_ready(), 2.0 * 10 * 256**3
+
+
+def time_ceiling(run, flops: float, seconds: float = 1.0) -> float:
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        run()
+        n += 1
+    return flops * n / (time.perf_counter() - t0) / 1e9
+
+
+def load_average() -> float:
+    return os.getloadavg()[0]
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", choices=sorted(CONFIGS), default="antmaze")
+    parser.add_argument("--calls", type=int, default=5, help="timed update calls per repeat (after warm-up)")
+    parser.add_argument("--repeats", type=int, default=3, help="ceiling/update measurement pairs")
+    parser.add_argument("--hidden-dim", type=int, default=256)
+    parser.add_argument("--batch-size", type=int, default=256)
+    parser.add_argument("--utd", type=int, default=None, help="default: 20 (RLPD configs), 1 (sac)")
+    parser.add_argument("--xla-flags", default=None, help=(
+        f"XLA_FLAGS for this run (default: the learner's CPU flags, {' '.join(CPU_XLA_FLAGS)}; '' for none)"))
+    parser.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    args = parser.parse_args(argv)
+
+    obs_dim, act_dim, overrides = CONFIGS[args.config]
+    overrides = {**overrides, "hidden_dim": args.hidden_dim, "batch_size": args.batch_size}
+    if args.utd is not None:
+        overrides["utd"] = args.utd
+    config = AgentConfig(**overrides)
+    flops = update_flops(config, obs_dim, act_dim)
+    load_before = load_average()
+
+    ceiling_run, ceiling_flops = ceiling_fn()
+    agent = create_agent(config, obs_dim, act_dim, seed=0)
+    batches = [random_batch(config, obs_dim, act_dim, seed=i) for i in range(2)]
+    jax.block_until_ready(agent)
+
+    n_compiles = len(_compiles)
+    t0 = time.perf_counter()
+    agent, metrics = sac.update(agent, batches[0])
+    jax.block_until_ready(metrics)
+    compile_s = time.perf_counter() - t0  # the first call: trace + compile + one run
+    first_compiles, cache_after_first = len(_compiles) - n_compiles, sac.update._cache_size()
+
+    # Each timed update is paired with a ceiling measurement of about the same length taken right before it,
+    # so that load from other processes hits both alike; the fraction is the median of the per-pair ratios.
+    step_times: list[float] = []
+    ceilings: list[float] = []
+    ratios: list[float] = []
+    for _ in range(args.repeats):
+        for i in range(args.calls):
+            ceilings.append(time_ceiling(ceiling_run, ceiling_flops, seconds=max(0.05, min(0.5, step_times[-1] if step_times else 0.1))))
+            t0 = time.perf_counter()
+            agent, metrics = sac.update(agent, batches[i % 2])
+            jax.block_until_ready(metrics)
+            step_times.append(time.perf_counter() - t0)
+            ratios.append(flops / step_times[-1] / 1e9 / ceilings[-1])
+    recompiles = len(_compiles) - n_compiles - first_compiles + (sac.update._cache_size() - cache_after_first)
+    finite = all(np.isfinite(float(v)) for v in metrics.values())
+
+    s_per_step = statistics.median(step_times)
+    gflops = flops / s_per_step / 1e9
+    ceiling = statistics.median(ceilings)
+    result = {
+        "config": args.config, "obs_dim": obs_dim, "act_dim": act_dim, "ensemble_size": config.ensemble_size,
+        "num_min_qs": config.num_min_qs, "num_layers": config.num_layers, "hidden_dim": config.hidden_dim,
+        "layer_norm": config.critic_layer_norm, "batch_size": config.batch_size, "utd": config.utd,
+        "s_per_env_step": round(s_per_step, 5), "s_per_env_step_min": round(min(step_times), 5),
+        "compile_s": round(compile_s, 3), "recompiles": recompiles, "gflop_per_update": round(flops / 1e9, 3),
+        "gflops_per_s": round(gflops, 2), "ceiling_gflops_per_s": round(ceiling, 2),
+        "fraction_of_ceiling": round(statistics.median(ratios), 3), "ceiling_spread": [round(min(ceilings), 1),
+                                                                             round(max(ceilings), 1)],
+        "timed_calls": len(step_times), "metrics_finite": finite,
+        "load_avg_1m": [round(load_before, 2), round(load_average(), 2)],
+        "xla_flags": os.environ.get("XLA_FLAGS", ""), "jax": jax.__version__,
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        rows = [
+            ("config", f"{args.config}  (obs {obs_dim}, act {act_dim}, E={config.ensemble_size}, "
+                       f"Z={config.num_min_qs}, {config.num_layers}×{config.hidden_dim}"
+                       f"{' LN' if config.critic_layer_norm else ''}, batch {config.batch_size}, UTD {config.utd})"),
+            ("s / env step (median)", f"{s_per_step:.4f}  (min {min(step_times):.4f}, {len(step_times)} calls)"),
+            ("first call (compile)", f"{compile_s:.2f} s"),
+            ("recompiles on calls 2..N", f"{recompiles}  {'(none)' if recompiles == 0 else '(RECOMPILED)'}"),
+            ("GFLOP per update", f"{flops / 1e9:.2f}"),
+            ("achieved GFLOP/s", f"{gflops:.1f}"),
+            ("ceiling GFLOP/s (same run)", f"{ceiling:.1f}  (10 × 256³ batched matmul; "
+                                           f"{min(ceilings):.0f}–{max(ceilings):.0f})"),
+            ("fraction of ceiling", f"{statistics.median(ratios):.0%}  (median of {len(ratios)} paired ratios)"),
+            ("XLA_FLAGS", os.environ.get("XLA_FLAGS", "") or "(none)"),
+            ("load average (1 min)", f"{load_before:.2f} → {load_average():.2f} on {os.cpu_count()} CPUs"),
+        ]
+        width = max(len(k) for k, _ in rows)
+        for k, v in rows:
+            print(f"{k:<{width}}  {v}")
+    return result
+
+
+if __name__ == "__main__":
+    main()
