@@ -1,19 +1,21 @@
-# The embedded quickstart: PointMaze UMaze with offline data the project generates itself (no download).
-# A scaled-down but RLPD-shaped agent (ensemble of 10, LayerNorm, UTD 10, symmetric sampling) against the
-# same agent without offline data (`online`) and SACfD. About 5 minutes on 2 CPU cores with 2 seeds;
-# `--seeds 5` for the evidence in docs/results.md.
+# The embedded quickstart: PointMaze Medium with offline data the project generates itself (no download):
+# 150k transitions of a scripted expert driving between random cells, evaluated from a fixed far corner to
+# the opposite one. A scaled-down but RLPD-shaped agent (ensemble of 10, LayerNorm, UTD 10, symmetric
+# sampling) against the same agent without offline data (`online`) and SACfD. About 8 minutes on 2 CPU
+# cores with 2 seeds; `--seeds 5` for the evidence in docs/results.md.
+# (UMaze was too easy to be decisive: an untrained deterministic policy reached its goal in 2 of 5 seeds.)
 name: quickstart
-description: PointMaze UMaze from a generated scripted-expert dataset - RLPD vs online vs SACfD
+description: PointMaze Medium from a generated scripted-expert dataset - RLPD vs online vs SACfD
 seeds: 2
-budget: {steps: 4000, start_training: 1000, eval_every: 500, eval_episodes: 10, log_every: 250, checkpoint_every: 1000}
+budget: {steps: 6000, start_training: 1000, eval_every: 500, eval_episodes: 10, log_every: 250, checkpoint_every: 2000}
 agent:
   hidden_dim: 64          # 2 x 64 instead of 2 x 256: CPU-sized (STACK.md)
   num_layers: 2
   ensemble_size: 10
   num_min_qs: 2
-  utd: 10                 # UTD 5 was not enough within 4k steps (STACK.md)
+  utd: 10                 # UTD 5 was not enough within 4k steps on UMaze (STACK.md)
   init_temperature: 0.1   # alpha from 1.0 decays too slowly for a 4k-step budget (STACK.md)
-tasks: [pointmaze-umaze]
+tasks: [pointmaze-medium]
 variants:
   rlpd: {}
   online: {algo: online}
