@@ -228,9 +228,12 @@ def test_utd3_applies_polyak_after_every_critic_step():
 # Regularisers and acting
 # --------------------------------------------------------------------------------------------------------
 
+# One config for both regularisers, so the tests below share their compiles.
+REGULARISED = TINY.model_copy(update={"critic_dropout": 0.1, "critic_weight_decay": 0.01})
+
+
 def test_critic_weight_decay_mask_excludes_biases_and_layernorm():
-    config = TINY.model_copy(update={"critic_weight_decay": 0.01})
-    params = create_agent(config, OBS, ACT, seed=0).critic.params
+    params = create_agent(REGULARISED, OBS, ACT, seed=0).critic.params
     flat = jax.tree_util.tree_flatten_with_path(sac.weight_decay_mask(params))[0]
     by_name = {jax.tree_util.keystr(path): bool(v) for path, v in flat}
     kernels = [k for k in by_name if k.endswith("['kernel']")]
@@ -242,7 +245,7 @@ def test_critic_weight_decay_mask_excludes_biases_and_layernorm():
 
 
 def test_dropout_and_weight_decay_config_trains():
-    config = TINY.model_copy(update={"critic_dropout": 0.1, "critic_weight_decay": 0.01})
+    config = REGULARISED
     agent = create_agent(config, OBS, ACT, seed=0)
     for i in range(2):
         agent, metrics = update(agent, make_batch(config, seed=i))
