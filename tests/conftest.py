@@ -29,3 +29,12 @@ def minari_store(_embedded_store, monkeypatch):
     """MINARI_DATASETS_PATH (inherited by worker subprocesses) pointing at a store with pointmaze-umaze."""
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(_embedded_store))
     return _embedded_store
+
+
+@pytest.fixture
+def store(tmp_path, monkeypatch):
+    """An empty, private Minari store, D4RL directory and cache for one test."""
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    monkeypatch.setenv("D4RL_DATASET_DIR", str(tmp_path / "d4rl"))
+    monkeypatch.setenv("RLPD_CACHE_DIR", str(tmp_path / "cache"))
+    return tmp_path

@@ -18,14 +18,6 @@ from rlpd_cli.errors import DatasetError
 from tests.datasets_util import make_d4rl_hdf5, make_minari_standin
 
 
-@pytest.fixture
-def store(tmp_path, monkeypatch):
-    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
-    monkeypatch.setenv("D4RL_DATASET_DIR", str(tmp_path / "d4rl"))
-    monkeypatch.setenv("RLPD_CACHE_DIR", str(tmp_path / "cache"))
-    return tmp_path
-
-
 def _offline(n_episodes=3, length=10, obs_dim=3, act_dim=2, value=-1.0) -> OfflineData:
     lengths = np.full(n_episodes, length)
     obs = np.full((n_episodes * (length + 1), obs_dim), value, np.float32)

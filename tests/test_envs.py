@@ -17,14 +17,6 @@ from rlpd_cli.specs import DOMAIN_PRESETS, TaskEntry
 from tests.datasets_util import make_d4rl_hdf5, make_minari_standin
 
 
-@pytest.fixture
-def store(tmp_path, monkeypatch):
-    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
-    monkeypatch.setenv("D4RL_DATASET_DIR", str(tmp_path / "d4rl"))
-    monkeypatch.setenv("RLPD_CACHE_DIR", str(tmp_path / "cache"))
-    return tmp_path
-
-
 def _random_policy(act_dim: int, seed: int = 0):
     rng = np.random.default_rng(seed)
     return lambda obs: rng.uniform(-1, 1, (len(obs), act_dim)).astype(np.float32)
