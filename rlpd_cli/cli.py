@@ -110,6 +110,7 @@ def _execute(suite, runs, out: Path, **kw) -> None:
         return
     command = "rlpd " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     result = runner.execute(suite, runs, out, console=console, **kw)
+    console.print()
     console.print(runner.summary_table(result))
     report_cmd = f"rlpd report {shlex.quote(str(out / suite.name))}"
     if result.interrupted:
