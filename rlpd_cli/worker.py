@@ -35,6 +35,9 @@ def configure_xla() -> None:
     # Several workers may share one GPU: do not let the first one grab 75 % of its memory.
     os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
+    from rlpd_cli.agents.xla_flags import apply_cpu_xla_flags  # no jax import: safe before jax starts
+
+    apply_cpu_xla_flags()
 
 
 def _raise_interrupt(signum: int, frame: object) -> None:
