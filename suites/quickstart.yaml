@@ -1,8 +1,8 @@
 # The embedded quickstart: PointMaze Medium with offline data the project generates itself (no download):
 # 150k transitions of a scripted expert driving between random cells, evaluated from a fixed far corner to
 # the opposite one. A scaled-down but RLPD-shaped agent (ensemble of 10, LayerNorm, UTD 10, symmetric
-# sampling) against the same agent without offline data (`online`) and SACfD. About 8 minutes on 2 CPU
-# cores with 2 seeds; `--seeds 5` for the evidence in docs/results.md.
+# sampling) against the same agent without offline data (`online`) and SACfD. 5.5 minutes on 2 CPU
+# cores with 2 seeds, dataset generation included (measured); `--seeds 5` for docs/results.md.
 # (UMaze was too easy to be decisive: an untrained deterministic policy reached its goal in 2 of 5 seeds.)
 name: quickstart
 description: PointMaze Medium from a generated scripted-expert dataset - RLPD vs online vs SACfD
