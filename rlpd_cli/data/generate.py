@@ -22,34 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-R, G = "r", "g"
+from rlpd_cli.envs.mazes import POINTMAZE_EVAL_MAPS, G, R
 
 # Far-apart fixed evaluation pairs (random pairs give an untrained policy 0-0.3 success: STACK.md).
-# UMaze: the two ends of the U; Medium / Large: D4RL's maze2d/antmaze evaluation corners.
-POINTMAZE_EVAL_MAPS: dict[str, list[list]] = {
-    "umaze": [[1, 1, 1, 1, 1],
-              [1, G, 0, 0, 1],
-              [1, 1, 1, 0, 1],
-              [1, R, 0, 0, 1],
-              [1, 1, 1, 1, 1]],
-    "medium": [[1, 1, 1, 1, 1, 1, 1, 1],
-               [1, R, 0, 1, 1, 0, 0, 1],
-               [1, 0, 0, 1, 0, 0, 0, 1],
-               [1, 1, 0, 0, 0, 1, 1, 1],
-               [1, 0, 0, 1, 0, 0, 0, 1],
-               [1, 0, 1, 0, 0, 1, 0, 1],
-               [1, 0, 0, 0, 1, 0, G, 1],
-               [1, 1, 1, 1, 1, 1, 1, 1]],
-    "large": [[1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1],
-              [1, R, 0, 0, 0, 1, 0, 0, 0, 0, 0, 1],
-              [1, 0, 1, 1, 0, 1, 0, 1, 0, 1, 0, 1],
-              [1, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1],
-              [1, 0, 1, 1, 1, 1, 0, 1, 1, 1, 0, 1],
-              [1, 0, 0, 1, 0, 1, 0, 0, 0, 0, 0, 1],
-              [1, 1, 0, 1, 0, 1, 0, 1, 0, 1, 1, 1],
-              [1, 0, 0, 1, 0, 0, 0, 1, 0, G, 0, 1],
-              [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]],
-}
 POINTMAZE_ENV_IDS = {"umaze": "PointMaze_UMaze-v3", "medium": "PointMaze_Medium-v3", "large": "PointMaze_Large-v3"}
 # gymnasium-robotics' own time limits for these mazes.
 POINTMAZE_HORIZONS = {"umaze": 300, "medium": 600, "large": 800}

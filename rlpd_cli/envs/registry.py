@@ -39,26 +39,15 @@ from __future__ import annotations
 import difflib
 from typing import TYPE_CHECKING, Any
 
+from rlpd_cli.envs.mazes import ANTMAZE_EVAL_MAPS
 from rlpd_cli.errors import TaskError
 
 if TYPE_CHECKING:
     from rlpd_cli.envs.task import Task
     from rlpd_cli.specs import TaskEntry
 
-R, G = "r", "g"
-
-# D4RL's evaluation start (r) / goal (g) for antmaze-{umaze,medium,large}: the fallback eval maps.
-ANTMAZE_FALLBACK_MAPS: dict[str, list[list]] = {
-    "umaze": [[1, 1, 1, 1, 1], [1, R, 0, 0, 1], [1, 1, 1, 0, 1], [1, G, 0, 0, 1], [1, 1, 1, 1, 1]],
-    "medium": [[1, 1, 1, 1, 1, 1, 1, 1], [1, R, 0, 1, 1, 0, 0, 1], [1, 0, 0, 1, 0, 0, 0, 1],
-               [1, 1, 0, 0, 0, 1, 1, 1], [1, 0, 0, 1, 0, 0, 0, 1], [1, 0, 1, 0, 0, 1, 0, 1],
-               [1, 0, 0, 0, 1, 0, G, 1], [1, 1, 1, 1, 1, 1, 1, 1]],
-    "large": [[1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1], [1, R, 0, 0, 0, 1, 0, 0, 0, 0, 0, 1],
-              [1, 0, 1, 1, 0, 1, 0, 1, 0, 1, 0, 1], [1, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1],
-              [1, 0, 1, 1, 1, 1, 0, 1, 1, 1, 0, 1], [1, 0, 0, 1, 0, 1, 0, 0, 0, 0, 0, 1],
-              [1, 1, 0, 1, 0, 1, 0, 1, 0, 1, 1, 1], [1, 0, 0, 1, 0, 0, 0, 1, 0, G, 0, 1],
-              [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]],
-}
+# D4RL's evaluation start / goal for antmaze-{umaze,medium,large}: the fallback eval maps.
+ANTMAZE_FALLBACK_MAPS = ANTMAZE_EVAL_MAPS
 ANTMAZE_TASKS = {  # task -> (maze, Minari dataset name)
     "antmaze-umaze": ("umaze", "umaze"),
     "antmaze-umaze-diverse": ("umaze", "umaze-diverse"),
