@@ -15,6 +15,7 @@ import math
 import os
 import resource
 import shutil
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +28,16 @@ from rlpd_cli.results import RunDir
 from rlpd_cli.specs import RunSpec
 
 STATUS_EVERY_S = 1.0
+
+# Ctrl-C / SIGTERM only set this flag; the loop stops at the top of an iteration. Raising from the signal
+# handler could land inside `agents.update`, after the agent's buffers were donated and before the new agent
+# was returned, leaving nothing valid to checkpoint (seen under load in the Ctrl-C test).
+_stop_requested = threading.Event()
+
+
+def request_stop(signum: int | None = None, frame: object = None) -> None:
+    """Signal handler: finish the current env step, checkpoint, then raise KeyboardInterrupt."""
+    _stop_requested.set()
 
 
 @dataclass
@@ -98,6 +109,8 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     last_status = 0.0
     try:
         while state.step < budget.steps:
+            if _stop_requested.is_set():
+                raise KeyboardInterrupt("stop requested")
             state.step += 1
             step = state.step
             if step <= budget.start_training:

@@ -40,10 +40,6 @@ def configure_xla() -> None:
     apply_cpu_xla_flags()
 
 
-def _raise_interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
-
-
 def run_worker(run_path: Path) -> int:
     from rlpd_cli.results import RunDir
 
@@ -94,7 +90,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     pin_cpus([int(c) for c in args.cpus.split(",") if c.strip()])
     configure_xla()
-    signal.signal(signal.SIGTERM, _raise_interrupt)
+    from rlpd_cli.train import request_stop
+
+    # Ctrl-C (forwarded by the launcher) and SIGTERM (scancel, ray.cancel) stop at a safe point.
+    signal.signal(signal.SIGINT, request_stop)
+    signal.signal(signal.SIGTERM, request_stop)
     run_path = args.run_dir.resolve()
     # A private temp dir (mazes leave XML files there) and the run dir as cwd (MuJoCo writes MUJOCO_LOG.TXT).
     tmp = tempfile.mkdtemp(prefix="rlpd-worker-")
