@@ -177,3 +177,23 @@ def _wait_for(probe, timeout: float = 240.0, every: float = 0.2):
             return value
         time.sleep(every)
     raise AssertionError("timed out waiting")
+
+
+def test_stop_request_checkpoints_a_valid_agent_at_a_safe_point(tmp_path, minari_store):
+    from rlpd_cli import agents, train
+    from rlpd_cli.plan import plan_suite
+    from rlpd_cli.specs import load_suite
+
+    (run,) = plan_suite(load_suite(tiny_suite(tmp_path)), tmp_path / "out")
+    run.run_dir.write_spec(run.spec)
+    train.request_stop()  # what the worker's SIGINT/SIGTERM handler does
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            train.run(run.spec, run.run_dir)
+    finally:
+        train._stop_requested.clear()
+    meta = json.loads((run.run_dir.checkpoint_dir / "loop.json").read_text())
+    assert meta["step"] == 0
+    template = agents.create_agent(run.spec.agent, 8, 2, seed=1)
+    restored = agents.load_agent(template, run.run_dir.checkpoint_dir / "agent.msgpack")
+    assert int(restored.step) == 0
