@@ -325,9 +325,7 @@ def check_suite(suite: Suite, path: Path, root: yaml.Node | None) -> None:
     known = task_names()
     for i, entry in enumerate(suite.tasks):
         if entry.is_custom:
-            if entry.dataset is None and (suite.agent.get("offline_ratio", 0.5) or 0) > 0:
-                pass  # an online-only custom task is fine; the dataset check happens when the run starts
-            continue
+            continue  # its env and dataset are checked when the run is prepared (runner.ensure_datasets)
         if entry.name not in known:
             close = difflib.get_close_matches(entry.name, known, n=3, cutoff=0.5)
             hint = (f"did you mean {', '.join(close)}?" if close else "run `rlpd tasks` to list them") + \

@@ -71,6 +71,12 @@ def finalize(run_dir: RunDir, returncode: int | None, note: str = "") -> str:
     return "failed"
 
 
+def mark_interrupted(run_dir: RunDir) -> None:
+    """After Ctrl-C: a run that did not end on its own resumes from its checkpoint next time."""
+    if run_dir.state not in ("done", "failed", "diverged"):
+        run_dir.update_status(state="interrupted", error="interrupted; rerun the same command to resume")
+
+
 def log_tail(path: Path, lines: int = LOG_TAIL_LINES) -> str:
     try:
         return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])

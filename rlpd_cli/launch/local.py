@@ -9,7 +9,7 @@ import sys
 import time
 from dataclasses import dataclass
 
-from rlpd_cli.launch import finalize
+from rlpd_cli.launch import finalize, mark_interrupted
 from rlpd_cli.launch.progress import ProgressView
 from rlpd_cli.plan import PlannedRun
 
@@ -91,9 +91,7 @@ def _stop(active: list[_Active], view: ProgressView) -> None:
         if item.proc.poll() is None:
             _signal(item.proc, signal.SIGKILL)
             item.proc.wait()
-        if item.run.run_dir.state not in ("done", "failed", "diverged"):
-            item.run.run_dir.update_status(state="interrupted",
-                                           error="interrupted; rerun the same command to resume")
+        mark_interrupted(item.run.run_dir)
 
 
 def _signal(proc: subprocess.Popen, sig: signal.Signals) -> None:

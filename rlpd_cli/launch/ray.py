@@ -7,7 +7,7 @@ from their status.json files, exactly as for local runs.
 from __future__ import annotations
 
 from rlpd_cli.errors import RlpdError
-from rlpd_cli.launch import finalize
+from rlpd_cli.launch import finalize, mark_interrupted
 from rlpd_cli.launch.progress import ProgressView
 from rlpd_cli.plan import PlannedRun
 
@@ -74,8 +74,7 @@ def run_ray(runs: list[PlannedRun], view: ProgressView, *, workers: int, address
                 ray.get(ref, timeout=60)
             except Exception:
                 pass
-            if run.run_dir.state not in ("done", "failed", "diverged"):
-                run.run_dir.update_status(state="interrupted", error="interrupted; rerun the same command to resume")
+            mark_interrupted(run.run_dir)
         return False
     finally:
         if started_here:

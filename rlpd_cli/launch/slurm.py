@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from rlpd_cli.errors import RlpdError
-from rlpd_cli.launch import finalize
+from rlpd_cli.launch import finalize, mark_interrupted
 from rlpd_cli.launch.progress import ProgressView
 from rlpd_cli.plan import PlannedRun
 
@@ -59,7 +59,6 @@ def run_slurm(runs: list[PlannedRun], view: ProgressView, *, workers: int, folde
         for job, _run in pending:
             job.cancel(check=False)
         for _, run in pending:
-            if run.run_dir.state not in ("done", "failed", "diverged"):
-                run.run_dir.update_status(state="interrupted", error="interrupted; rerun the same command to resume")
+            mark_interrupted(run.run_dir)
         return False
     return True
