@@ -23,5 +23,6 @@ def bench(session: nox.Session) -> None:
     """Speed and memory benchmarks; each prints its figure next to a same-run baseline."""
     session.install("-e", ".")
     session.run("python", "benchmarks/learner_throughput.py", "--config", "antmaze")
+    session.run("python", "benchmarks/learner_breakdown.py", "--config", "antmaze")
     session.run("python", "benchmarks/data_memory.py")
     session.run("python", "benchmarks/report_speed.py")

@@ -67,15 +67,19 @@ jax.monitoring.register_event_duration_secs_listener(_on_event)
 def update_flops(config: AgentConfig, obs_dim: int, act_dim: int) -> float:
     """Matmul FLOPs of one `update` (2 per multiply-add; elementwise work is not counted).
 
-    Per critic step: actor forward on s' (B rows), Z target critics forward, E critics forward + backward
-    (≈ 3× forward). Actor step: actor forward + backward (3×), E critics forward + backward to the actions
-    only (no weight gradients: ≈ 2× forward).
+    A layer's forward is one matmul; its backward is two (weight gradient dW, input gradient dX), but the first
+    layer of a network fed with data needs no dX. Per critic step: actor forward on s' (B rows), Z target
+    critics forward, E critics forward + dW + dX. Actor step: actor forward + backward, E critics forward + dX
+    down to the actions (no critic weight gradients).
     """
     h, n, b = config.hidden_dim, config.num_layers, config.batch_size
-    critic = (obs_dim + act_dim) * h + (n - 1) * h * h + h
-    actor = obs_dim * h + (n - 1) * h * h + h * 2 * act_dim
-    per_critic_step = 2 * b * (actor + config.num_min_qs * critic + 3 * config.ensemble_size * critic)
-    actor_step = 2 * b * (3 * actor + 2 * config.ensemble_size * critic)
+    critic_first = (obs_dim + act_dim) * h
+    critic = critic_first + (n - 1) * h * h + h
+    actor_first = obs_dim * h
+    actor = actor_first + (n - 1) * h * h + h * 2 * act_dim
+    critic_train = 3 * critic - critic_first
+    per_critic_step = 2 * b * (actor + config.num_min_qs * critic + config.ensemble_size * critic_train)
+    actor_step = 2 * b * (3 * actor - actor_first + 2 * config.ensemble_size * critic)
     return float(config.utd * per_critic_step + actor_step)
 
 
@@ -171,7 +175,8 @@ def main(argv: list[str] | None = None) -> dict:
         "s_per_env_step": round(s_per_step, 5), "s_per_env_step_min": round(min(step_times), 5),
         "compile_s": round(compile_s, 3), "recompiles": recompiles, "gflop_per_update": round(flops / 1e9, 3),
         "gflops_per_s": round(gflops, 2), "ceiling_gflops_per_s": round(ceiling, 2),
-        "fraction_of_ceiling": round(statistics.median(ratios), 3), "ceiling_spread": [round(min(ceilings), 1),
+        "fraction_of_ceiling": round(statistics.median(ratios), 3),
+        "s_per_env_step_at_ceiling": round(flops / 1e9 / ceiling, 5), "ceiling_spread": [round(min(ceilings), 1),
                                                                              round(max(ceilings), 1)],
         "timed_calls": len(step_times), "metrics_finite": finite,
         "load_avg_1m": [round(load_before, 2), round(load_average(), 2)],
@@ -192,6 +197,7 @@ def main(argv: list[str] | None = None) -> dict:
             ("ceiling GFLOP/s (same run)", f"{ceiling:.1f}  (10 × 256³ batched matmul; "
                                            f"{min(ceilings):.0f}–{max(ceilings):.0f})"),
             ("fraction of ceiling", f"{statistics.median(ratios):.0%}  (median of {len(ratios)} paired ratios)"),
+            ("s / env step at 100 % of ceiling", f"{flops / 1e9 / ceiling:.4f}  (the bound for these FLOPs on this box)"),
             ("XLA_FLAGS", os.environ.get("XLA_FLAGS", "") or "(none)"),
             ("load average (1 min)", f"{load_before:.2f} → {load_average():.2f} on {os.cpu_count()} CPUs"),
         ]

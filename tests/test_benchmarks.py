@@ -1,0 +1,71 @@
+"""The learner benchmarks still run and print what their README promises (tiny sizes: a smoke test, not a
+measurement; real figures come from running them at full size, see benchmarks/README.md)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ["--hidden-dim", "16", "--batch-size", "8", "--utd", "2"]
+
+
+def run_json(script: str, *args: str) -> dict:
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), *args, "--json"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("config", ["antmaze", "sac"])
+def test_learner_throughput_prints_its_json_contract(config):
+    result = run_json("learner_throughput.py", "--config", config, *TINY, "--calls", "2", "--repeats", "1")
+    for key in ("s_per_env_step", "compile_s", "recompiles", "gflops_per_s", "ceiling_gflops_per_s",
+                "fraction_of_ceiling", "s_per_env_step_at_ceiling"):
+        assert key in result, key
+    assert result["recompiles"] == 0
+    assert result["metrics_finite"] is True
+    assert result["s_per_env_step"] > 0 and result["ceiling_gflops_per_s"] > 0
+    assert result["s_per_env_step_at_ceiling"] < result["s_per_env_step"] * 10
+
+
+def test_learner_breakdown_times_every_part():
+    result = run_json("learner_breakdown.py", "--config", "antmaze", *TINY, "--rounds", "1", "--calls", "2")
+    assert set(result["per_critic_step_ms"]) == {"actor on s' (ã' ~ π)", "target (Z critics on s', ã')",
+                                                 "critic loss + grad", "critic Adam", "Polyak"}
+    assert all(ms > 0 for ms in result["per_critic_step_ms"].values())
+    assert result["measured_update_ms"] > 0 and result["predicted_update_ms"] > 0
+
+
+FLOPS_CHECK = """
+import sys, json
+sys.argv = ["x"]
+sys.path.insert(0, "benchmarks")
+import learner_throughput as lt
+from rlpd_cli.agents import create_agent, sac
+from rlpd_cli.specs import AgentConfig
+out = {}
+for name in ("antmaze", "locomotion", "sac"):
+    obs, act, overrides = lt.CONFIGS[name]
+    config = AgentConfig(**{**overrides, "hidden_dim": 64, "batch_size": 32, "utd": 1, "critic_layer_norm": False})
+    agent = create_agent(config, obs, act, seed=0)
+    cost = sac.update.lower(agent, lt.random_batch(config, obs, act, seed=0)).compile().cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost
+    out[name] = [lt.update_flops(config, obs, act), cost["flops"]]
+print(json.dumps(out))
+"""
+
+
+def test_update_flops_agrees_with_xlas_own_count():
+    """The analytic matmul count behind GFLOP/s is checked against XLA's cost analysis of the compiled update
+    (UTD 1: XLA counts a scan body once; no LayerNorm, whose elementwise work XLA counts and we do not).
+    A count off by a layer, the UTD factor or the actor step would leave the band."""
+    proc = subprocess.run([sys.executable, "-c", FLOPS_CHECK], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    for name, (ours, xla) in json.loads(proc.stdout.strip().splitlines()[-1]).items():
+        assert 0.88 * xla <= ours <= xla, (name, ours, xla)
