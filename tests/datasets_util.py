@@ -75,7 +75,7 @@ def make_minari_standin(dataset_id: str, episodes: int = 3, steps: int = 20, see
     import gymnasium as gym
     import minari
 
-    from rlpd_cli.envs.registry import ANTMAZE_FALLBACK_MAPS
+    from rlpd_cli.envs.mazes import ANTMAZE_EVAL_MAPS
     from rlpd_cli.envs.wrappers import make_quiet, quiet, register_envs
 
     register_envs()
@@ -93,7 +93,7 @@ def make_minari_standin(dataset_id: str, episodes: int = 3, steps: int = 20, see
     if maze is not None or eval_maze_map is not None:
         # Like Minari's antmaze datasets: the collection spec with a fixed start (r) / goal (g) maze map.
         eval_spec = copy.deepcopy(spec)
-        eval_spec.kwargs = {**spec.kwargs, "maze_map": eval_maze_map or ANTMAZE_FALLBACK_MAPS[maze]}
+        eval_spec.kwargs = {**spec.kwargs, "maze_map": eval_maze_map or ANTMAZE_EVAL_MAPS[maze]}
     with quiet():
         minari.create_dataset_from_buffers(
             dataset_id=dataset_id, buffer=episodes_data, env=spec, eval_env=eval_spec,

@@ -46,8 +46,6 @@ if TYPE_CHECKING:
     from rlpd_cli.envs.task import Task
     from rlpd_cli.specs import TaskEntry
 
-# D4RL's evaluation start / goal for antmaze-{umaze,medium,large}: the fallback eval maps.
-ANTMAZE_FALLBACK_MAPS = ANTMAZE_EVAL_MAPS
 ANTMAZE_TASKS = {  # task -> (maze, Minari dataset name)
     "antmaze-umaze": ("umaze", "umaze"),
     "antmaze-umaze-diverse": ("umaze", "umaze-diverse"),
@@ -101,7 +99,7 @@ def _registered(name: str) -> Task:
         return Task(
             name=name, domain="antmaze", preset="antmaze", env_id=_ANTMAZE_ENV[maze],
             horizon=700 if maze == "umaze" else 1000,
-            env_kwargs={"maze_map": ANTMAZE_FALLBACK_MAPS[maze]},
+            env_kwargs={"maze_map": ANTMAZE_EVAL_MAPS[maze]},  # D4RL eval map: the fallback without the dataset spec
             dataset_options=((f"D4RL/antmaze/{ds}-v1",),), env_from_dataset=True,
             env_overrides={"continuing_task": False, "reset_target": False},
             score="success", ref_min_score=0.0, ref_max_score=1.0, reward_bias=-1.0,
