@@ -43,7 +43,10 @@ FINISHED: tuple[str, ...] = ("done",)
 EVAL_COLUMNS = ["step", "episode_return", "normalized_score", "success_rate", "episode_length",
                 "wall_time_s", "env_steps_per_s"]
 TRAIN_COLUMNS = ["step", "critic_loss", "actor_loss", "temperature", "q_mean", "q_max", "entropy",
-                 "steps_per_s", "wall_time_s", "peak_rss_mb"]
+                 "steps_per_s", "wall_time_s", "peak_rss_mb",
+                 # added with issue 10 (a run started before keeps its header: CsvLog appends in the file's columns)
+                 "q_mean_online", "q_max_online", "q_mean_offline", "q_max_offline", "target_q_mean",
+                 "action_saturation", "online_episodes", "online_return", "online_success"]
 
 
 def run_dir_for(out: Path, spec: RunSpec) -> Path:
@@ -99,6 +102,21 @@ class RunDir:
     def train_log(self) -> CsvLog:
         return CsvLog(self.path / TRAIN_CSV, TRAIN_COLUMNS)
 
+    def final_score(self) -> float | None:
+        """normalized_score of the last evaluation row (the report's "final score"); None without one."""
+        path = self.path / EVAL_CSV
+        if not path.exists():
+            return None
+        with path.open(newline="") as f:
+            rows = [r for r in csv.DictReader(f) if _int(r.get("step")) is not None]
+        if not rows:
+            return None
+        try:
+            value = float(rows[-1].get("normalized_score") or "nan")
+        except ValueError:
+            return None
+        return value if math.isfinite(value) else None
+
     @property
     def checkpoint_dir(self) -> Path:
         return self.path / CHECKPOINT_DIR
@@ -139,23 +157,31 @@ class CsvLog:
 
     def append(self, row: dict[str, Any]) -> None:
         new = not self.path.exists() or self.path.stat().st_size == 0
+        columns = self.columns if new else self._file_columns()
         with self.path.open("a", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=self.columns, extrasaction="ignore")
+            writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
             if new:
                 writer.writeheader()
-            writer.writerow({k: _csv_value(row.get(k)) for k in self.columns})
+            writer.writerow({k: _csv_value(row.get(k)) for k in columns})
             f.flush()
+
+    def _file_columns(self) -> list[str]:
+        """The header already in the file: a run resumed after an upgrade keeps a consistent CSV."""
+        with self.path.open(newline="") as f:
+            header = next(csv.reader(f), None)
+        return header or self.columns
 
     def truncate_after(self, step: int) -> None:
         """On resume, drop rows logged after the checkpoint's step (they will be produced again)."""
         if not self.path.exists():
             return
+        columns = self._file_columns()
         with self.path.open(newline="") as f:
             rows = list(csv.DictReader(f))
         keep = [r for r in rows if _int(r.get("step")) is not None and _int(r.get("step")) <= step]
         tmp = self.path.with_suffix(".tmp")
         with tmp.open("w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=self.columns, extrasaction="ignore")
+            writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
             writer.writeheader()
             writer.writerows(keep)
         os.replace(tmp, self.path)

@@ -106,6 +106,7 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
 
     obs, _ = env.reset(seed=spec.seed + 1_000 * state.episodes)
     metrics: dict[str, Any] = {}
+    episodes = OnlineEpisodes()
     last_status = 0.0
     try:
         while state.step < budget.steps:
@@ -117,11 +118,13 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
                 action = rng.uniform(-1.0, 1.0, size=act_dim).astype(np.float32)
             else:
                 agent, action = agents.sample_actions(agent, obs)
-            next_obs, reward, terminated, truncated, _ = env.step(action)
+            next_obs, reward, terminated, truncated, info = env.step(action)
+            episodes.step(float(reward), info)
             # Bootstrap through time limits: mask is 0 only on a true termination.
             buffer.insert(obs, action, task.train_reward(np.float32(reward)), 0.0 if terminated else 1.0, next_obs)
             obs = next_obs
             if terminated or truncated:
+                episodes.end()
                 state.episodes += 1
                 obs, _ = env.reset(seed=spec.seed + 1_000 * state.episodes)
 
@@ -132,7 +135,7 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
 
             if step % budget.log_every == 0 and metrics:
                 train_log.append({"step": step, **{k: float(v) for k, v in metrics.items()},
-                                  "steps_per_s": speed.rate(), "wall_time_s": wall_before + elapsed(),
+                                  **episodes.flush(), "steps_per_s": speed.rate(), "wall_time_s": wall_before + elapsed(),
                                   "peak_rss_mb": peak_rss_mb()})
             if step % budget.eval_every == 0 or step == budget.steps:
                 state.wall_time_s = wall_before + elapsed()
@@ -166,6 +169,38 @@ def _status(run_dir: RunDir, state: LoopState, total: int, rate: float) -> None:
     run_dir.update_status(step=state.step, total_steps=total, steps_per_s=rate, eta_s=eta,
                           latest_score=state.last_score, wall_time_s=state.wall_time_s,
                           peak_rss_mb=peak_rss_mb())
+
+
+class OnlineEpisodes:
+    """Outcomes of the online (training) episodes finished since the last train.csv row.
+
+    The evaluation sees 10 episodes every eval interval; the online episodes show what the agent does in
+    between (issue 10: a solved maze that is lost again shows up here first).
+    """
+
+    def __init__(self) -> None:
+        self.returns: list[float] = []
+        self.successes: list[bool] = []
+        self._return, self._success, self._has_success = 0.0, False, False
+
+    def step(self, reward: float, info: dict[str, Any]) -> None:
+        self._return += reward
+        if "success" in info:
+            self._has_success = True
+            self._success |= bool(info["success"])
+
+    def end(self) -> None:
+        self.returns.append(self._return)
+        self.successes.append(self._success)
+        self._return, self._success = 0.0, False
+
+    def flush(self) -> dict[str, float]:
+        n = len(self.returns)
+        row = {"online_episodes": float(n),
+               "online_return": float(np.mean(self.returns)) if n else math.nan,
+               "online_success": float(np.mean(self.successes)) if n and self._has_success else math.nan}
+        self.returns, self.successes = [], []
+        return row
 
 
 class Rate:

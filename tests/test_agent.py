@@ -299,3 +299,18 @@ def test_cpu_xla_flags_merge_without_overriding_the_users():
     name = CPU_XLA_FLAGS[0].split("=")[0]
     env = {"XLA_FLAGS": f"{name}=dot"}
     assert apply_cpu_xla_flags(env) == f"{name}=dot"  # the user's value wins
+
+
+def test_metrics_split_q_by_batch_half_and_report_action_saturation():
+    """Q on the online rows (first B − B_off) and on the offline rows: where over-estimation sits (issue 10)."""
+    qs = jnp.asarray(np.arange(2 * 8, dtype=np.float32).reshape(2, 8))  # E 2, batch 8: rows 0-3 online
+    stats = sac._half_stats(TINY, qs)
+    assert float(stats["q_mean_online"]) == pytest.approx(np.asarray(qs)[:, :4].mean())
+    assert float(stats["q_max_online"]) == 11.0 and float(stats["q_max_offline"]) == 15.0
+    assert float(stats["q_mean_offline"]) == pytest.approx(np.asarray(qs)[:, 4:].mean())
+    assert sac._half_stats(TINY.model_copy(update={"offline_ratio": 0.0}), qs) == {}
+    assert sac._half_stats(TINY.model_copy(update={"buffer": "initialize"}), qs) == {}
+    _, metrics = update(create_agent(TINY, OBS, ACT, seed=0), make_batch(TINY))
+    assert {"q_mean_online", "q_max_online", "q_mean_offline", "q_max_offline"} <= set(metrics)
+    assert float(metrics["q_max_online"]) <= float(metrics["q_max"]) + 1e-6
+    assert 0.0 <= float(metrics["action_saturation"]) <= 1.0

@@ -299,3 +299,31 @@ def test_task_standins_cover_a_whole_suite(store):
         task = get_task(name)
         assert task.dataset_available
         assert task.load_dataset().obs_dim == task.obs_dim
+
+
+def test_pointmaze_goal_is_a_termination_with_training_reward_zero_online_and_offline(minari_store):
+    """Issue 10 ruled these bugs out for the late collapse; they stay ruled out. Online: the step that reaches
+    the goal terminates (mask 0) with training reward 0, every other step is -1; a time-out is a truncation.
+    Offline: the embedded data has a termination exactly where the ball is within 0.45 of its goal."""
+    from rlpd_cli.data.generate import MazeExpert
+
+    task = get_task("pointmaze-umaze")
+    env = task.make_env(0)
+    expert = MazeExpert(env.unwrapped.maze)
+    obs, _ = env.reset(seed=3)
+    rewards, terminated, truncated = [], False, False
+    while not (terminated or truncated):
+        obs, reward, terminated, truncated, info = env.step(
+            expert({"observation": obs[:4], "desired_goal": obs[6:8]}))
+        rewards.append(float(task.train_reward(np.float32(reward))))
+    assert terminated and not truncated and info["success"]
+    assert rewards[-1] == 0.0 and set(rewards[:-1]) == {-1.0}
+    assert np.linalg.norm(obs[4:6] - obs[6:8]) <= 0.45
+
+    data = task.load_dataset()
+    batch = data.gather(np.arange(data.size))
+    terminal = batch["masks"] == 0.0
+    assert terminal.sum() >= 1
+    assert (batch["rewards"][terminal] == 0.0).all() and (batch["rewards"][~terminal] == -1.0).all()
+    dist = np.linalg.norm(batch["next_observations"][:, 4:6] - batch["next_observations"][:, 6:8], axis=1)
+    assert (dist[terminal] <= 0.45).all() and (dist[~terminal] > 0.45).all()

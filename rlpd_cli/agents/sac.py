@@ -174,8 +174,24 @@ def critic_step(nets: Nets, config: AgentConfig, critic: TrainState, target: Tra
     updates, opt_state = nets.critic_tx.update(grads, critic.opt_state, critic.params)
     params = optax.apply_updates(critic.params, updates)
     target = target.replace(params=optax.incremental_update(params, target.params, config.tau))
-    info = {"critic_loss": loss, "q_mean": qs.mean(), "q_max": qs.max(), "target_q_mean": y.mean()}
+    info = {"critic_loss": loss, "q_mean": qs.mean(), "q_max": qs.max(), "target_q_mean": y.mean(),
+            **_half_stats(config, qs)}
     return TrainState(params, opt_state), target, info
+
+
+def _half_stats(config: AgentConfig, qs: jax.Array) -> dict[str, jax.Array]:
+    """Q on the online rows (the first B − B_off of each batch) and on the offline rows, when a batch has both.
+
+    Over-estimation shows first where the data is thin: a q_max above any achievable return on one half only
+    says which data the critic extrapolates from (issue 10).
+    """
+    n_off = config.offline_batch_size
+    n_on = config.batch_size - n_off
+    if n_off == 0 or n_on == 0:
+        return {}
+    on, off = qs[:, :n_on], qs[:, n_on:]
+    return {"q_mean_online": on.mean(), "q_max_online": on.max(),
+            "q_mean_offline": off.mean(), "q_max_offline": off.max()}
 
 
 def actor_step(nets: Nets, config: AgentConfig, actor: TrainState, temperature: TrainState, critic_params: Params,
@@ -191,9 +207,11 @@ def actor_step(nets: Nets, config: AgentConfig, actor: TrainState, temperature: 
         qs = nets.critic.apply({"params": critic_params}, batch["observations"], actions, training,
                                rngs={"dropout": k_drop})
         # the mean over *all* E critics, not the subset minimum (Algorithm 1, line 24)
-        return jnp.mean(alpha * log_probs - qs.mean(axis=0)), -log_probs.mean()
+        # |tanh(μ)| > 0.99: how bang-bang the deterministic (evaluation) policy has become
+        saturation = jnp.mean(jnp.abs(jnp.tanh(mean)) > 0.99)
+        return jnp.mean(alpha * log_probs - qs.mean(axis=0)), (-log_probs.mean(), saturation)
 
-    (actor_loss, entropy), grads = jax.value_and_grad(actor_loss_fn, has_aux=True)(actor.params)
+    (actor_loss, (entropy, saturation)), grads = jax.value_and_grad(actor_loss_fn, has_aux=True)(actor.params)
     updates, opt_state = nets.actor_tx.update(grads, actor.opt_state, actor.params)
     actor = TrainState(optax.apply_updates(actor.params, updates), opt_state)
 
@@ -204,7 +222,8 @@ def actor_step(nets: Nets, config: AgentConfig, actor: TrainState, temperature: 
     temp_loss, grads = jax.value_and_grad(temp_loss_fn)(temperature.params)
     updates, opt_state = nets.temp_tx.update(grads, temperature.opt_state, temperature.params)
     temperature = TrainState(optax.apply_updates(temperature.params, updates), opt_state)
-    info = {"actor_loss": actor_loss, "entropy": entropy, "temperature": alpha, "temperature_loss": temp_loss}
+    info = {"actor_loss": actor_loss, "entropy": entropy, "temperature": alpha, "temperature_loss": temp_loss,
+            "action_saturation": saturation}
     return actor, temperature, info
 
 
@@ -255,6 +274,8 @@ def update(agent: Agent, batch: Batch) -> tuple[Agent, dict[str, jax.Array]]:
         "q_mean": infos["q_mean"].mean(),
         "q_max": infos["q_max"].max(),
         "target_q_mean": infos["target_q_mean"].mean(),
+        **{k: (infos[k].max() if k.startswith("q_max") else infos[k].mean())
+           for k in infos if k.endswith(("_online", "_offline"))},
         **actor_info,
     }
     new_agent = agent.replace(actor=actor, critic=critic, target_critic=target, temperature=temperature, rng=rng,
