@@ -21,7 +21,7 @@ def run_json(script: str, *args: str) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.parametrize("config", ["antmaze", "sac"])
+@pytest.mark.parametrize("config", ["antmaze", "quickstart", "sac"])
 def test_learner_throughput_prints_its_json_contract(config):
     result = run_json("learner_throughput.py", "--config", config, *TINY, "--calls", "2", "--repeats", "1")
     for key in ("s_per_env_step", "compile_s", "recompiles", "gflops_per_s", "ceiling_gflops_per_s",
@@ -33,8 +33,9 @@ def test_learner_throughput_prints_its_json_contract(config):
     assert result["s_per_env_step_at_ceiling"] < result["s_per_env_step"] * 10
 
 
-def test_learner_breakdown_times_every_part():
-    result = run_json("learner_breakdown.py", "--config", "antmaze", *TINY, "--rounds", "1", "--calls", "2")
+@pytest.mark.parametrize("config", ["antmaze", "quickstart"])
+def test_learner_breakdown_times_every_part(config):
+    result = run_json("learner_breakdown.py", "--config", config, *TINY, "--rounds", "1", "--calls", "2")
     assert set(result["per_critic_step_ms"]) == {"actor on s' (ã' ~ π)", "target (Z critics on s', ã')",
                                                  "critic loss + grad", "critic Adam", "Polyak"}
     assert all(ms > 0 for ms in result["per_critic_step_ms"].values())
@@ -49,7 +50,7 @@ import learner_throughput as lt
 from rlpd_cli.agents import create_agent, sac
 from rlpd_cli.specs import AgentConfig
 out = {}
-for name in ("antmaze", "locomotion", "sac"):
+for name in ("antmaze", "locomotion", "quickstart", "sac"):
     obs, act, overrides = lt.CONFIGS[name]
     config = AgentConfig(**{**overrides, "hidden_dim": 64, "batch_size": 32, "utd": 1, "critic_layer_norm": False})
     agent = create_agent(config, obs, act, seed=0)
