@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Annotated
 
+import numpy as np
 import typer
 from rich.console import Console
 from rich.markup import escape
@@ -117,6 +118,7 @@ def _execute(suite, runs, out: Path, **kw) -> None:
         console.print(f"[yellow]Interrupted.[/] Finished runs are kept; unfinished ones resume from their last "
                       f"checkpoint. Resume with the same command:\n  {command}")
         raise typer.Exit(130)
+    _print_verdict(runs)
     console.print(f"Results: [bold]{out / suite.name}[/]   Report: [bold]{report_cmd}[/]")
     if not result.ok:
         failed = [r for s in ("failed", "diverged") for r in result.by_state.get(s, [])]
@@ -127,6 +129,25 @@ def _execute(suite, runs, out: Path, **kw) -> None:
                           f"  details: {run.run_dir.path / 'status.json'}, {run.run_dir.worker_log}")
         raise RlpdError(f"{len(failed)} run(s) did not finish",
                         hint="fix the cause and rerun the same command: finished runs are skipped")
+
+
+def _print_verdict(runs) -> None:
+    """Final score per task x variant (IQM [95 % CI] over seeds) and whether the best one is clearly ahead."""
+    from rlpd_cli import runner
+
+    scores, sentences = runner.verdict(runs)
+    if not scores:
+        return
+    by_task: dict[str, list] = {}
+    for s in scores:
+        by_task.setdefault(s.task, []).append(s)
+    for task, rows in by_task.items():
+        parts = [f"{escape(r.variant)} {r.iqm:.0f}" + (f" [{r.lo:.0f}, {r.hi:.0f}]" if np.isfinite(r.lo) else "")
+                 for r in sorted(rows, key=lambda r: -r.iqm)]
+        n = max(r.n for r in rows)
+        console.print(f"[bold]{escape(task)}[/] final score, IQM [95% CI] over {n} seed(s): " + "  ·  ".join(parts))
+    for sentence in sentences:
+        console.print(f"Verdict: {escape(sentence)}")
 
 
 @app.command()

@@ -5,8 +5,10 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
@@ -102,6 +104,51 @@ def execute(suite: Suite, runs: list[PlannedRun], out: Path, *, console: Console
         console.print(f"Running {len(todo)} run(s) of suite [bold]{suite.name}[/] on {name} "
                       f"with {min(workers, len(todo))} worker(s)")
     return launch(runs, chosen, force=force, console=console)
+
+
+@dataclass(frozen=True)
+class VariantScore:
+    """Final scores of one task x variant of a plan: IQM with a 95 % stratified-bootstrap CI (as the report)."""
+
+    task: str
+    variant: str
+    iqm: float
+    lo: float
+    hi: float
+    n: int
+
+
+def verdict(runs: list[PlannedRun]) -> tuple[list[VariantScore], list[str]]:
+    """Per task, each variant's final-score IQM and CI over the finished runs of this plan, and one sentence
+    per task saying whether the best variant's CI lies above every other's (the newcomer's question)."""
+    from rlpd_cli.report.stats import bootstrap_ci
+
+    finals: dict[tuple[str, str], list[float]] = {}
+    for run in runs:
+        score = run.run_dir.final_score() if run.done else None
+        if score is not None:
+            finals.setdefault((run.spec.task.name, run.spec.variant), []).append(score)
+    scores = []
+    for (task, variant), values in finals.items():
+        ci = bootstrap_ci([np.asarray(values)], "iqm")
+        scores.append(VariantScore(task, variant, ci.point, ci.lo, ci.hi, ci.n))
+    sentences = []
+    for task in dict.fromkeys(s.task for s in scores):
+        rows = sorted((s for s in scores if s.task == task), key=lambda s: -s.iqm)
+        if len(rows) < 2:
+            continue
+        best, rest = rows[0], rows[1:]
+        if best.n < 2:
+            sentences.append(f"{task}: {best.variant} scores highest; one seed only, so no CI to compare "
+                             f"(run more seeds: --seeds 5)")
+        elif all(np.isfinite(r.hi) and best.lo > r.hi for r in rest):
+            sentences.append(f"{task}: {best.variant} beats {', '.join(r.variant for r in rest)} "
+                             f"(its 95 % CI lies above theirs, {best.n} seeds)")
+        else:
+            overlap = [r.variant for r in rest if not (np.isfinite(r.hi) and best.lo > r.hi)]
+            sentences.append(f"{task}: {best.variant} scores highest, but its CI overlaps "
+                             f"{', '.join(overlap)}'s with {best.n} seeds: not a clear difference")
+    return scores, sentences
 
 
 def default_workers(backend: str) -> int:

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 from typer.testing import CliRunner
@@ -61,6 +62,7 @@ def test_two_runs_through_real_workers_then_rerun_skips(tmp_path, minari_store):
     suite = tiny_suite(tmp_path, variants="rlpd: {}\n  online: {algo: online}")
     result = CliRunner().invoke(app, ["run", str(suite), "--out", str(out), "--workers", "2"])
     assert result.exit_code == 0, result.output
+    assert "final score, IQM [95% CI] over 1 seed(s)" in result.output and "Verdict: pointmaze-umaze" in result.output
     runs = list(find_run_dirs(out))
     assert len(runs) == 2
     for rd in runs:
@@ -75,6 +77,11 @@ def test_two_runs_through_real_workers_then_rerun_skips(tmp_path, minari_store):
         assert list(train.columns) == TRAIN_COLUMNS
         assert list(train["step"]) == [150, 200, 250, 300]  # updates start after 100 random steps
         assert train["critic_loss"].notna().all() and train["q_max"].notna().all()
+        # issue 10's instrumentation: online episodes (umaze's horizon is 300: at least the time-out ends one)
+        assert train["online_episodes"].sum() >= 1 and train["online_success"].notna().any()
+        assert train["action_saturation"].between(0, 1).all()
+        if rd.read_spec().variant == "rlpd":  # both halves in every batch: Q per half
+            assert train[["q_mean_online", "q_mean_offline", "q_max_online", "q_max_offline"]].notna().all().all()
         assert not (rd.path / "checkpoint").exists()
     mtimes = {rd.path: (rd.path / "eval.csv").stat().st_mtime for rd in runs}
 
@@ -197,3 +204,43 @@ def test_stop_request_checkpoints_a_valid_agent_at_a_safe_point(tmp_path, minari
     template = agents.create_agent(run.spec.agent, 8, 2, seed=1)
     restored = agents.load_agent(template, run.run_dir.checkpoint_dir / "agent.msgpack")
     assert int(restored.step) == 0
+
+
+def test_csv_log_appends_in_the_files_own_columns(tmp_path):
+    """A run started before train.csv gained columns resumes into a consistent file (issue 10 added some)."""
+    from rlpd_cli.results import CsvLog
+
+    path = tmp_path / "train.csv"
+    path.write_text("step,critic_loss,q_max\n100,1.5,0.25\n200,1.0,0.5\n")
+    log = CsvLog(path, ["step", "critic_loss", "q_max", "online_return"])
+    log.append({"step": 300, "critic_loss": 0.5, "q_max": 0.75, "online_return": -3.0})
+    log.truncate_after(200)
+    log.append({"step": 300, "critic_loss": 0.4, "q_max": 0.7, "online_return": -3.0})
+    frame = pd.read_csv(path)
+    assert list(frame.columns) == ["step", "critic_loss", "q_max"]
+    assert frame["step"].tolist() == [100, 200, 300] and frame["q_max"].tolist() == [0.25, 0.5, 0.7]
+    fresh = CsvLog(tmp_path / "new.csv", ["step", "online_return"])
+    fresh.append({"step": 1, "online_return": -2.0})
+    assert list(pd.read_csv(tmp_path / "new.csv").columns) == ["step", "online_return"]
+
+
+def test_verdict_says_whether_the_best_variants_ci_is_clear_of_the_others(tmp_path):
+    from rlpd_cli import runner
+    from rlpd_cli.plan import PlannedRun
+    from rlpd_cli.report.synthetic import write_run
+
+    finals = {"rlpd": [100, 90, 100, 80, 100], "online": [0, 10, 0, 0, 0], "sacfd": [0, 100, 0, 90, 0]}
+    runs = []
+    for variant, scores in finals.items():
+        for seed, score in enumerate(scores):
+            rd = write_run(tmp_path, "s", "pointmaze-medium", variant, seed, [0, 500, 1000], [0.0, 50.0, score])
+            runs.append(PlannedRun(rd.read_spec(), rd))
+    scores, sentences = runner.verdict(runs)
+    by = {s.variant: s for s in scores}
+    assert by["rlpd"].iqm == pytest.approx(np.mean([90, 100, 100])) and by["rlpd"].n == 5
+    assert by["online"].hi < by["rlpd"].lo
+    assert len(sentences) == 1 and "overlaps sacfd" in sentences[0]
+    clear, _ = runner.verdict([r for r in runs if r.spec.variant != "sacfd"])
+    assert runner.verdict([r for r in runs if r.spec.variant != "sacfd"])[1] == [
+        "pointmaze-medium: rlpd beats online (its 95 % CI lies above theirs, 5 seeds)"]
+    assert len(clear) == 2
