@@ -333,38 +333,47 @@ def check_suite(suite: Suite, path: Path, root: yaml.Node | None) -> None:
             line = _line_of(root, ("tasks", i))
             raise SuiteError(f"{path}{line}: tasks[{i}]: unknown task {entry.name!r}", hint=hint)
     for i, entry in enumerate(suite.tasks):
+        try:
+            resolve_budget(suite, entry)
+        except ValidationError as exc:
+            raise SuiteError(_resolve_error(exc, suite, i, None, path, root, "budget"),
+                             hint=_field_hint(exc, Budget)) from None
         for variant, fields in suite.variants.items():
             try:
                 resolve_agent([suite.agent, entry.agent], fields, suite.overrides.agent)
-                resolve_budget(suite, entry)
             except ValidationError as exc:
-                raise SuiteError(_resolve_error(exc, suite, i, variant, path, root), hint=_field_hint(exc)) from None
+                raise SuiteError(_resolve_error(exc, suite, i, variant, path, root, "agent"),
+                                 hint=_field_hint(exc, AgentConfig)) from None
 
 
 def resolve_budget(suite: Suite, entry: TaskEntry) -> Budget:
     return Budget(**{**suite.budget.model_dump(), **entry.budget, **suite.overrides.budget})
 
 
-def _resolve_error(exc: ValidationError, suite: Suite, task_index: int, variant: str, path: Path,
-                   root: yaml.Node | None) -> str:
+def _resolve_error(exc: ValidationError, suite: Suite, task_index: int, variant: str | None, path: Path,
+                   root: yaml.Node | None, section: Literal["agent", "budget"]) -> str:
     """Point an agent/budget error at the layer that set the offending field."""
     entry = suite.tasks[task_index]
+    model = AgentConfig if section == "agent" else Budget
+    overrides = getattr(suite.overrides, section)
     lines = []
     for err in exc.errors():
         field = str(err["loc"][0]) if err["loc"] else ""
-        if field in suite.overrides.agent or field in suite.overrides.budget:
-            where = f"--set {field}={suite.overrides.agent.get(field, suite.overrides.budget.get(field))}"
-        elif field in suite.variants[variant]:
+        if field in overrides:
+            where = f"--set {section}.{field}={overrides[field]}"
+        elif variant is not None and field in suite.variants[variant]:
             where = f"{path}{_line_of(root, ('variants', variant, field))}"
-        elif field in entry.agent or field in entry.budget:
-            section = "agent" if field in entry.agent else "budget"
+        elif field in getattr(entry, section):
             where = f"{path}{_line_of(root, ('tasks', task_index, section, field))}"
-        elif field in suite.agent:
+        elif section == "agent" and field in suite.agent:
             where = f"{path}{_line_of(root, ('agent', field))}"
+        elif section == "budget" and field in suite.budget.model_fields_set:
+            where = f"{path}{_line_of(root, ('budget', field))}"
         else:
-            where = f"{path}{_line_of(root, ('variants', variant))}"
-        label = f"agent.{field}" if field else "agent"
-        lines.append(f"{where}: {label} (task {entry.name!r}, variant {variant!r}): {_error_text(err)}")
+            where = f"{path}{_line_of(root, ('variants', variant) if variant else ('tasks', task_index))}"
+        label = f"{section}.{field}" if field else section
+        context = f"task {entry.name!r}" + (f", variant {variant!r}" if variant is not None else "")
+        lines.append(f"{where}: {label} ({context}): {_error_text(err, model)}")
     return "\n".join(lines)
 
 
@@ -379,11 +388,16 @@ def _format_errors(exc: ValidationError, path: Path, root: yaml.Node | None,
     return "\n".join(lines)
 
 
-def _error_text(err: dict[str, Any]) -> str:
+def _error_text(err: dict[str, Any], model: type[BaseModel] | None = None) -> str:
+    """One error's message; an unknown key gets a close match or the list of keys valid where it stands.
+
+    `model` is the model the key was validated against when `loc` alone cannot say (agent and budget
+    fields resolved outside the suite, e.g. from `--set agent.X=...`).
+    """
     loc = err["loc"]
     if err["type"] == "extra_forbidden" and loc:
         key = str(loc[-1])
-        choices = _allowed_keys(loc)
+        choices = list(model.model_fields) if model is not None and len(loc) == 1 else _allowed_keys(loc)
         close = difflib.get_close_matches(key, choices, n=1, cutoff=0.6)
         suggestion = f"; did you mean {close[0]!r}?" if close else f"; allowed keys: {', '.join(sorted(choices))}"
         return f"unknown key {key!r}{suggestion}"
@@ -405,13 +419,14 @@ def _allowed_keys(loc: tuple[Any, ...]) -> list[str]:
     return list(model.model_fields)
 
 
-def _field_hint(exc: ValidationError) -> str | None:
+def _field_hint(exc: ValidationError, model: type[BaseModel] = AgentConfig) -> str | None:
+    where = "`rlpd config` for every agent field" if model is AgentConfig else "the suite format in the README"
     for err in exc.errors():
         if err["type"] == "extra_forbidden":
-            close = difflib.get_close_matches(str(err["loc"][-1]), list(AgentConfig.model_fields), n=1)
+            close = difflib.get_close_matches(str(err["loc"][-1]), list(model.model_fields), n=1)
             if close:
-                return f"did you mean {close[0]!r}? (see `rlpd config` for every agent field)"
-            return "see `rlpd config` for every agent field"
+                return f"did you mean {close[0]!r}? (see {where})"
+            return f"see {where}"
     return None
 
 

@@ -106,7 +106,7 @@ def test_set_overrides_win_over_variants_and_are_named_in_errors(tmp_path):
     assert {r.spec.budget.steps for r in runs} == {50}
     with pytest.raises(SuiteError) as exc:
         load_suite(write(tmp_path, GOOD), ["agent.offline_ratio=2"])
-    assert "--set offline_ratio=2" in str(exc.value)
+    assert "--set agent.offline_ratio=2" in str(exc.value)
     with pytest.raises(SuiteError):
         load_suite(write(tmp_path, GOOD), ["agent.utd"])
 
