@@ -14,9 +14,14 @@ from rich.markup import escape
 from rich.table import Table
 
 from rlpd_cli.errors import RlpdError, SuiteError
+from rlpd_cli.output import cell_text, check_format, emit, show, to_json
 
+EXIT_CODES = ("Exit codes: 0 success; 1 an error of ours or a run that did not finish (failed / diverged; see "
+              "`rlpd status`); 2 a bad suite, --set, task name or command line; 130 interrupted (Ctrl-C: rerun "
+              "the same command to resume).")
 app = typer.Typer(help="RLPD experiment runner: suites of tasks x seeds x variants, run dirs, reports.",
-                  no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
+                  epilog=EXIT_CODES + " Shell completion: rlpd --install-completion.",
+                  no_args_is_help=True, add_completion=True, pretty_exceptions_enable=False)
 data_app = typer.Typer(help="Offline datasets: list, download, import, generate.", no_args_is_help=True)
 app.add_typer(data_app, name="data")
 console = Console()
@@ -27,9 +32,51 @@ QUICKSTART = EMBEDDED_SUITES / "quickstart.yaml"
 _debug = {"on": False}
 
 
+def _version(value: bool) -> None:
+    if value:
+        from rlpd_cli import __version__
+
+        typer.echo(f"rlpd {__version__}")
+        raise typer.Exit()
+
+
 @app.callback()
-def _root(debug: Annotated[bool, typer.Option("--debug", help="Show Python tracebacks for errors.")] = False):
+def _root(debug: Annotated[bool, typer.Option("--debug", help="Show Python tracebacks for errors.")] = False,
+          version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                                help="Print the version and exit.")] = False):
     _debug["on"] = debug
+
+
+# -- shell completion (typer): suite files, task and factor names ------------------------------------------
+def _complete_suites(incomplete: str) -> list[str]:
+    found = sorted({str(p) for p in Path().glob("**/*.y*ml") if p.suffix in (".yaml", ".yml")
+                    and "results" not in p.parts} | {str(p) for p in EMBEDDED_SUITES.glob("*.yaml")})
+    return [f for f in found if f.startswith(incomplete)]
+
+
+def _complete_list(names: list[str], incomplete: str) -> list[str]:
+    """Complete the last item of a comma-separated list."""
+    head, _, last = incomplete.rpartition(",")
+    prefix = f"{head}," if head else ""
+    return [prefix + n for n in names if n.startswith(last)]
+
+
+def _complete_tasks(incomplete: str) -> list[str]:
+    from rlpd_cli.envs.registry import task_names
+
+    return _complete_list(sorted(task_names()), incomplete)
+
+
+def _complete_factors(incomplete: str) -> list[str]:
+    from rlpd_cli.ablations import FACTORS
+
+    return [n for n in FACTORS if n.startswith(incomplete)]
+
+
+def _complete_trackers(incomplete: str) -> list[str]:
+    from rlpd_cli.api import TRACKERS
+
+    return _complete_list(list(TRACKERS), incomplete)
 
 
 def _csv(value: str | None) -> list[str] | None:
@@ -38,7 +85,8 @@ def _csv(value: str | None) -> list[str] | None:
 
 # -- options shared by `run` and `ablate` -----------------------------------------------------------------
 SeedsOpt = Annotated[int | None, typer.Option("--seeds", help="Seed count (0..N-1); overrides the suite's.")]
-TasksOpt = Annotated[str | None, typer.Option("--tasks", help="Comma-separated subset of the suite's tasks.")]
+TasksOpt = Annotated[str | None, typer.Option("--tasks", help="Comma-separated subset of the suite's tasks.",
+                                              autocompletion=_complete_tasks)]
 WorkersOpt = Annotated[int | None, typer.Option("--workers", help="Concurrent runs (default: CPU count).")]
 OutOpt = Annotated[Path, typer.Option("--out", help="Results root; runs land in OUT/<suite>/<task>/<variant>/.")]
 SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override a field: --set agent.utd=5 "
@@ -48,11 +96,20 @@ ForceOpt = Annotated[bool, typer.Option("--force", help="Rerun finished runs (th
 BackendOpt = Annotated[str | None, typer.Option("--backend", help="local | ray | slurm (default: the suite's).")]
 RayOpt = Annotated[str | None, typer.Option("--ray-address", help="Ray cluster address (default: start local).")]
 DownloadOpt = Annotated[bool, typer.Option("--download", help="Download missing Minari datasets first.")]
+LogOpt = Annotated[str | None, typer.Option("--log", help="Experiment trackers, comma-separated: wandb,tensorboard "
+                                            "(replaces the suite's logging.trackers; none = off). The CSVs stay "
+                                            "the record; a failing tracker only warns.",
+                                            autocompletion=_complete_trackers)]
+VideoOpt = Annotated[bool, typer.Option("--video", help="Render one evaluation episode to RUN/videos/step_<n>.mp4 "
+                                        "at every evaluation (= --set budget.video_every=1).")]
+FormatOpt = Annotated[str, typer.Option("--format", help="table (never cuts names, also in a pipe), csv or json.")]
+SuiteArg = Annotated[Path, typer.Argument(help="Suite YAML, e.g. suites/quickstart.yaml",
+                                          autocompletion=_complete_suites)]
 
 
-@app.command()
+@app.command(epilog=EXIT_CODES)
 def run(
-    suite_file: Annotated[Path, typer.Argument(help="Suite YAML, e.g. suites/quickstart.yaml")],
+    suite_file: SuiteArg,
     seeds: SeedsOpt = None,
     tasks: TasksOpt = None,
     variants: Annotated[str | None, typer.Option("--variants", help="Comma-separated subset of variants.")] = None,
@@ -64,21 +121,24 @@ def run(
     backend: BackendOpt = None,
     ray_address: RayOpt = None,
     download: DownloadOpt = False,
+    log: LogOpt = None,
+    video: VideoOpt = False,
 ) -> None:
     """Run a suite: every task x variant x seed, skipping runs that already finished."""
-    from rlpd_cli import runner
+    from rlpd_cli import api
 
-    suite = runner.load(suite_file, set_ or [])
-    runs = runner.plan(suite, out, seeds=seeds, tasks=_csv(tasks), variants=_csv(variants))
+    suite = api.load_suite(suite_file, set_ or [], log=log, video=video)
+    runs = api.plan(suite, out, seeds=seeds, tasks=_csv(tasks), variants=_csv(variants))
     _execute(suite, runs, out, dry_run=dry_run, force=force, workers=workers, backend=backend,
              ray_address=ray_address, download=download)
 
 
-@app.command()
+@app.command(epilog=EXIT_CODES)
 def ablate(
     factor: Annotated[list[str], typer.Option("--factor", help="Factor to ablate (repeat for a grid); "
-                                              "see `rlpd factors`.")],
-    suite_file: Annotated[Path | None, typer.Option("--suite", help="Suite YAML (default: the quickstart).")] = None,
+                                              "see `rlpd factors`.", autocompletion=_complete_factors)],
+    suite_file: Annotated[Path | None, typer.Option("--suite", help="Suite YAML (default: the quickstart).",
+                                                    autocompletion=_complete_suites)] = None,
     levels: Annotated[list[str] | None, typer.Option("--levels", help="Levels, comma-separated; with several "
                                                      "factors: FACTOR=a,b (repeatable).")] = None,
     seeds: SeedsOpt = None,
@@ -91,13 +151,15 @@ def ablate(
     backend: BackendOpt = None,
     ray_address: RayOpt = None,
     download: DownloadOpt = False,
+    log: LogOpt = None,
+    video: VideoOpt = False,
 ) -> None:
     """Ablate paper factors on a suite: each level becomes a variant of the suite's base agent."""
-    from rlpd_cli import runner
+    from rlpd_cli import api
 
-    suite = runner.load(suite_file or QUICKSTART, set_ or [])
-    table = runner.ablation_variants(factor, levels or [])
-    runs = runner.plan(suite, out, seeds=seeds, tasks=_csv(tasks), variant_table=table)
+    suite = api.load_suite(suite_file or QUICKSTART, set_ or [], log=log, video=video)
+    table = api.ablation_variants(factor, levels or [])
+    runs = api.plan(suite, out, seeds=seeds, tasks=_csv(tasks), variant_table=table)
     _execute(suite, runs, out, dry_run=dry_run, force=force, workers=workers, backend=backend,
              ray_address=ray_address, download=download)
 
@@ -106,12 +168,12 @@ def _execute(suite, runs, out: Path, **kw) -> None:
     from rlpd_cli import runner
 
     if kw.pop("dry_run"):
-        console.print(runner.plan_table(suite, runs, out))
+        show(console, runner.plan_table(suite, runs, out))
         return
     command = "rlpd " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     result = runner.execute(suite, runs, out, console=console, **kw)
     console.print()
-    console.print(runner.summary_table(result))
+    show(console, runner.summary_table(result))
     report_cmd = f"rlpd report {shlex.quote(str(out / suite.name))}"
     if result.interrupted:
         console.print(f"[yellow]Interrupted.[/] Finished runs are kept; unfinished ones resume from their last "
@@ -129,9 +191,8 @@ def _execute(suite, runs, out: Path, **kw) -> None:
                         hint="fix the cause and rerun the same command: finished runs are skipped")
 
 
-@app.command()
-def validate(suite_file: Annotated[Path, typer.Argument(help="Suite YAML to check.")],
-             set_: SetOpt = None) -> None:
+@app.command(epilog=EXIT_CODES)
+def validate(suite_file: SuiteArg, set_: SetOpt = None) -> None:
     """Check a suite without running anything."""
     from rlpd_cli import runner
 
@@ -141,77 +202,83 @@ def validate(suite_file: Annotated[Path, typer.Argument(help="Suite YAML to chec
                   f"{len(suite.variants)} variant(s), {len(suite.seed_list)} seed(s) -> {len(runs)} runs")
 
 
-@app.command()
-def status(results_dir: Annotated[Path, typer.Argument(help="A results directory.")] = Path("results")) -> None:
+@app.command(epilog=EXIT_CODES)
+def status(
+    results_dir: Annotated[Path, typer.Argument(help="A results directory.")] = Path("results"),
+    fmt: FormatOpt = "table",
+    watch: Annotated[bool, typer.Option("--watch", help="Redraw every --interval seconds until no run is queued "
+                                        "or running (Ctrl-C stops watching, never the runs).")] = False,
+    interval: Annotated[float, typer.Option("--interval", min=0.2, help="Seconds between redraws.")] = 2.0,
+) -> None:
     """The state of every run below a results directory (works for any backend, while it runs too)."""
-    from rlpd_cli.launch.progress import STYLE, fmt_duration
-    from rlpd_cli.results import find_run_dirs
+    import time
 
-    runs = list(find_run_dirs(results_dir)) if results_dir.is_dir() else []
-    if not runs:
-        raise RlpdError(f"{results_dir}: no run directories found",
-                        hint="run a suite first, e.g. `rlpd run suites/quickstart.yaml`")
-    table = Table(title=f"{len(runs)} run(s) in {results_dir}")
-    for col in ("run", "state", "step", "score", "wall", "note"):
-        table.add_column(col, overflow="fold")
-    for rd in runs:
-        st = rd.read_status()
-        state = st.get("state", "queued")
-        score = st.get("latest_score")
-        note = str(st.get("error") or "").strip().splitlines()
-        table.add_row(str(rd.path.relative_to(results_dir)), f"[{STYLE.get(state, '')}]{state}[/]",
-                      f"{st.get('step', 0):,}/{st.get('total_steps', 0):,}",
-                      f"{score:.1f}" if isinstance(score, int | float) else "-",
-                      fmt_duration(st.get("wall_time_s")), escape(note[-1][:100]) if note and state != "done" else "")
-    console.print(table)
+    from rlpd_cli.api import status as status_rows
+    from rlpd_cli.launch.progress import STYLE, fmt_duration
+
+    fmt = check_format(fmt)
+
+    def draw() -> list[dict]:
+        rows = status_rows(results_dir)
+        title = f"{len(rows)} run(s) in {results_dir}"
+        if fmt != "table":
+            emit(console, rows, fmt)
+        else:
+            shown = [{**r, "step": f"{r['step']:,}/{r['total_steps']:,}", "wall": fmt_duration(r["wall_time_s"])}
+                     for r in rows]
+            emit(console, shown, fmt, title=title, columns=["run", "state", "step", "score", "wall", "note"],
+                 style=lambda col, v: STYLE.get(v) if col == "state" else None,
+                 formatters={"score": lambda v: f"{v:.1f}" if isinstance(v, float) else "-", "note": str})
+        return rows
+
+    if not watch:
+        draw()
+        return
+    while True:
+        if console.is_terminal and fmt == "table":
+            console.clear()
+        rows = draw()
+        if not any(r["state"] in ("queued", "running") for r in rows):
+            return
+        time.sleep(interval)
 
 
 @app.command("tasks")
-def tasks_cmd() -> None:
+def tasks_cmd(fmt: FormatOpt = "table") -> None:
     """List known tasks: domain, dataset, and whether the dataset is available locally."""
     from rlpd_cli.envs.registry import list_tasks
 
-    table = Table(title="Tasks")
-    for col in ("task", "domain", "preset", "dataset", "local"):
-        table.add_column(col)
-    for row in list_tasks():
-        table.add_row(row["name"], row["domain"], str(row.get("preset") or "-"), str(row.get("dataset") or "-"),
-                      "[green]yes[/]" if row.get("available") else "[dim]no[/]")
-    console.print(table)
+    rows = [{"task": r["name"], "domain": r["domain"], "preset": r.get("preset"), "dataset": r.get("dataset"),
+             "local": bool(r.get("available"))} for r in list_tasks()]
+    emit(console, rows, fmt, title="Tasks", style=lambda col, v: ("green" if v else "dim") if col == "local" else None)
 
 
 @app.command("config")
-def config_cmd() -> None:
-    """Every agent field with its paper default, and the presets."""
-    from rlpd_cli.specs import ALGO_PRESETS, DOMAIN_PRESETS, agent_field_docs
+def config_cmd(fmt: FormatOpt = "table") -> None:
+    """Every agent field with its paper default, and the presets (json: both; csv: the fields)."""
+    from rlpd_cli.specs import ALGO_PRESETS, DOMAIN_PRESETS, AgentConfig
 
-    table = Table(title="Agent fields (paper Table 1 defaults)")
-    for col in ("field", "default", "meaning"):
-        table.add_column(col, overflow="fold")
-    for name, default, doc in agent_field_docs():
-        table.add_row(name, default, doc)
-    console.print(table)
-    presets = Table(title="Presets (domain = Table 2; algo = named methods)")
-    presets.add_column("preset")
-    presets.add_column("fields", overflow="fold")
-    for name, fields in {**{f"preset: {k}": v for k, v in DOMAIN_PRESETS.items()},
-                         **{f"algo: {k}": v for k, v in ALGO_PRESETS.items()}}.items():
-        presets.add_row(name, ", ".join(f"{k}={v}" for k, v in fields.items()) or "(paper defaults)")
-    console.print(presets)
+    fields = [{"field": name, "default": f.default, "meaning": f.description or ""}
+              for name, f in AgentConfig.model_fields.items()]
+    presets = [{"preset": f"{kind}: {name}", "fields": values}
+               for kind, table in (("preset", DOMAIN_PRESETS), ("algo", ALGO_PRESETS))
+               for name, values in table.items()]
+    fmt = check_format(fmt)
+    if fmt == "json":
+        console.file.write(to_json({"fields": fields, "presets": presets}) + "\n")
+        return
+    emit(console, fields, fmt, title="Agent fields (paper Table 1 defaults)", formatters={"default": repr})
+    if fmt == "table":
+        emit(console, presets, fmt, title="Presets (domain = Table 2; algo = named methods)",
+             formatters={"fields": lambda v: cell_text(v) or "(paper defaults)"})
 
 
 @app.command()
-def factors() -> None:
+def factors(fmt: FormatOpt = "table") -> None:
     """List ablation factors, their levels and what each changes."""
     from rlpd_cli.ablations import factor_table
 
-    table = Table(title="Ablation factors (rlpd ablate --factor NAME)")
-    rows = factor_table()
-    for col in rows[0]:
-        table.add_column(col, overflow="fold")
-    for row in rows:
-        table.add_row(*(str(v) for v in row.values()))
-    console.print(table)
+    emit(console, factor_table(), fmt, title="Ablation factors (rlpd ablate --factor NAME)")
 
 
 @app.command()
@@ -220,12 +287,19 @@ def report(
     out: Annotated[Path | None, typer.Option("--out", help="Where to write (default RESULTS_DIR/report).")] = None,
     formats: Annotated[str, typer.Option("--formats", help="Figure formats, comma-separated: png,svg,pdf.")] = "png",
     reference: Annotated[str, typer.Option("--reference", help="Variant for probability of improvement.")] = "rlpd",
+    fmt: Annotated[str, typer.Option("--format", help="Terminal summary: table, or csv / json (the rows of "
+                                     "summary.csv on stdout; warnings go to stderr).")] = "table",
 ) -> None:
-    """Tables, learning curves, aggregate statistics and ablation plots from run directories."""
+    """Tables, learning curves, aggregate statistics, ablation plots and a one-file index.html from run dirs."""
     from rlpd_cli.report import build_report
 
-    build_report(results_dir, out=out, formats=tuple(_csv(formats) or ["png"]), reference=reference,
-                 console=console)
+    fmt = check_format(fmt)
+    result = build_report(results_dir, out=out, formats=tuple(_csv(formats) or ["png"]), reference=reference,
+                          console=console if fmt == "table" else None)
+    if fmt != "table":
+        for w in result.warnings:
+            err_console.print(f"[yellow]warning:[/] {escape(w)}", highlight=False)
+        emit(console, result.summary.to_dict("records"), fmt, columns=list(result.summary.columns))
 
 
 # -- rlpd data ... ---------------------------------------------------------------------------------------
@@ -241,7 +315,7 @@ def data_list() -> None:
         size = row.get("size_mb")
         table.add_row(row["id"], "[green]yes[/]" if row.get("local") else "[dim]no[/]",
                       str(row.get("episodes") or "-"), f"{size:.1f}" if size else "-", str(row.get("path") or "-"))
-    console.print(table)
+    show(console, table)
 
 
 @data_app.command("download")
@@ -279,7 +353,7 @@ def data_generate(
 def main() -> None:
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
     try:
-        app()
+        app(prog_name="rlpd")
     except RlpdError as exc:
         if _debug["on"]:
             raise

@@ -57,7 +57,7 @@ def plan_suite(
             agent = resolve_agent([suite.agent, entry.agent], fields, suite.overrides.agent)
             for seed in seed_list:
                 spec = RunSpec(suite=suite.name, task=entry, variant=name, seed=seed, agent=agent,
-                               budget=budget, factors=factors)
+                               budget=budget, factors=factors, logging=suite.logging)
                 runs.append(PlannedRun(spec, RunDir(run_dir_for(out, spec))))
     return runs
 

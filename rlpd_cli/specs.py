@@ -16,7 +16,7 @@ import difflib
 import hashlib
 import json
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -151,6 +151,12 @@ class Budget(_Model):
     eval_episodes: int = Field(100, ge=1, le=10_000, description="Episodes per evaluation (paper: 100).")
     log_every: int = Field(1_000, ge=1, description="Env steps between rows of train.csv.")
     checkpoint_every: int = Field(50_000, ge=1, description="Env steps between checkpoints (for resume).")
+    video_every: int = Field(0, ge=0, description=(
+        "Render one evaluation episode to RUN/videos/step_<n>.mp4 at every evaluation whose step is a "
+        "multiple of this (1 = every evaluation; 0 = no videos). Does not change results: not in the run id."))
+
+    # Fields that only add output: left out of the run id, so turning them on keeps a run's id and results.
+    UNHASHED: ClassVar[frozenset[str]] = frozenset({"video_every"})
 
 
 class TaskEntry(_Model):
@@ -182,6 +188,23 @@ class LauncherConfig(_Model):
         "submitit executor parameters, e.g. {partition: gpu, timeout_min: 600, gpus_per_node: 1}."))
 
 
+class LoggingConfig(_Model):
+    """Experiment trackers each run also logs to. The CSVs stay the record; a failing tracker never fails a run."""
+
+    trackers: list[Literal["wandb", "tensorboard"]] = Field(default_factory=list, description=(
+        "wandb (pip install -e '.[wandb]'): one W&B run per rlpd run; tensorboard (.[tensorboard]): event files "
+        "in RUN/tensorboard/. `--log wandb,tensorboard` sets this."))
+    wandb_project: str = Field("rlpd", description="W&B project.")
+    wandb_entity: str | None = Field(None, description="W&B entity (team or user); None = your default.")
+    wandb_mode: Literal["online", "offline", "disabled"] | None = Field(None, description=(
+        "W&B mode; None = W&B's own default (WANDB_MODE, else online)."))
+
+    @field_validator("trackers")
+    @classmethod
+    def _unique(cls, value: list[str]) -> list[str]:
+        return list(dict.fromkeys(value))
+
+
 class Overrides(_Model):
     """Fields that win over everything else (what `--set` writes)."""
 
@@ -200,6 +223,7 @@ class Suite(_Model):
     tasks: list[TaskEntry] = Field(min_length=1)
     variants: dict[str, dict[str, Any]] = Field(default_factory=lambda: {"rlpd": {}})
     launcher: LauncherConfig = Field(default_factory=LauncherConfig)
+    logging: LoggingConfig = Field(default_factory=LoggingConfig, description="Experiment trackers (W&B, TensorBoard).")
     overrides: Overrides = Field(default_factory=lambda: Overrides(), description=(
         "Agent/budget fields that win over every task and variant; `--set agent.X=V` writes here."))
 
@@ -244,17 +268,19 @@ class RunSpec(_Model):
     agent: AgentConfig
     budget: Budget
     factors: dict[str, str] = Field(default_factory=dict, description="Ablation factor -> level of this run.")
+    logging: LoggingConfig = Field(default_factory=LoggingConfig, description="Trackers (not in the run id).")
 
     @property
     def run_id(self) -> str:
         """Hash of what determines the result: the resolved task, agent, budget and seed.
 
-        The suite and variant names are labels and are left out; a changed config is a new run.
+        The suite and variant names are labels and are left out, and so are the trackers (`logging`) and
+        the budget's output-only fields (Budget.UNHASHED); a changed config is a new run.
         """
         payload = {
             "task": self.task.model_dump(mode="json", exclude={"agent", "budget"}),
             "agent": self.agent.model_dump(mode="json"),
-            "budget": self.budget.model_dump(mode="json"),
+            "budget": self.budget.model_dump(mode="json", exclude=set(Budget.UNHASHED)),
             "seed": self.seed,
         }
         blob = json.dumps(payload, sort_keys=True, separators=(",", ":"))

@@ -10,19 +10,17 @@ Algorithm 1 of the paper, with the batch composition decided by the sampler:
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import resource
-import shutil
 import threading
 import time
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from rlpd_cli.checkpointing import Checkpoint
 from rlpd_cli.errors import Diverged
 from rlpd_cli.results import RunDir
 from rlpd_cli.specs import RunSpec
@@ -72,12 +70,14 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     state = LoopState()
 
     ckpt = Checkpoint(run_dir.checkpoint_dir)
-    if ckpt.exists():
-        agent, buffer, rng, state = ckpt.load(agent, buffer)
-        run_dir.eval_log().truncate_after(state.step)
-        run_dir.train_log().truncate_after(state.step)
+    restored = ckpt.load_latest(agent, buffer, warn=lambda note: _warn(run_dir, note))
+    if restored is not None:
+        agent, buffer, rng, state = restored
     elif cfg.buffer == "initialize" and offline is not None:
         buffer.extend(offline)  # SACfD: offline data lives in the replay buffer, sampled uniformly
+    # Rows logged after the restored step (or by a start that left no checkpoint) will be produced again.
+    run_dir.eval_log().truncate_after(state.step if restored is not None else -1)
+    run_dir.train_log().truncate_after(state.step if restored is not None else -1)
 
     sampler = MixedSampler(buffer, offline if cfg.buffer == "symmetric" else None,
                            cfg.batch_size, cfg.offline_batch_size)
@@ -155,6 +155,12 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     return state
 
 
+def _warn(run_dir: RunDir, note: str) -> None:
+    """A warning for worker.log and status.json (`rlpd status` shows it)."""
+    print(f"warning: {note}", flush=True)
+    run_dir.update_status(warning=note)
+
+
 def check_finite(metrics: dict[str, Any], step: int) -> None:
     for key in ("critic_loss", "q_max", "actor_loss"):
         if key in metrics and not math.isfinite(float(metrics[key])):
@@ -188,45 +194,3 @@ class Rate:
 
 def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
-class Checkpoint:
-    """agent.msgpack + buffer.npz + loop.json, written to a sibling dir and renamed (never half-written)."""
-
-    def __init__(self, path: Path):
-        self.path = Path(path)
-
-    def exists(self) -> bool:
-        return (self.path / "loop.json").exists()
-
-    def save(self, agent: Any, buffer: Any, rng: np.random.Generator, state: LoopState) -> None:
-        from rlpd_cli.agents import save_agent
-
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir(parents=True)
-        save_agent(agent, tmp / "agent.msgpack")
-        buffer.save(tmp / "buffer.npz")
-        (tmp / "loop.json").write_text(json.dumps({
-            "step": state.step, "episodes": state.episodes, "wall_time_s": state.wall_time_s,
-            "last_score": state.last_score, "rng": rng.bit_generator.state}))
-        old = self.path.with_name(self.path.name + ".old")
-        if self.path.exists():
-            os.replace(self.path, old)
-        os.replace(tmp, self.path)
-        shutil.rmtree(old, ignore_errors=True)
-
-    def load(self, agent: Any, buffer: Any) -> tuple[Any, Any, np.random.Generator, LoopState]:
-        from rlpd_cli.agents import load_agent
-
-        meta = json.loads((self.path / "loop.json").read_text())
-        agent = load_agent(agent, self.path / "agent.msgpack")
-        buffer = buffer.load(self.path / "buffer.npz")
-        rng = np.random.default_rng()
-        rng.bit_generator.state = meta["rng"]
-        state = LoopState(step=meta["step"], episodes=meta["episodes"], wall_time_s=meta["wall_time_s"],
-                          last_score=meta.get("last_score"))
-        return agent, buffer, rng, state
-
-    def remove(self) -> None:
-        shutil.rmtree(self.path, ignore_errors=True)

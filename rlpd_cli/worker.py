@@ -62,7 +62,7 @@ def _run_locked(run_dir: RunDir, run_path: Path) -> int:
         run_dir.update_status(state="failed", error=f"cannot read {run_path / 'run.json'}: {exc}",
                               finished_at=time.time())
         return EXIT_FAILED
-    run_dir.update_status(state="running", pid=os.getpid(), error=None, started_at=time.time())
+    run_dir.update_status(state="running", pid=os.getpid(), error=None, warning=None, started_at=time.time())
     try:
         train.run(spec, run_dir)
     except Diverged as exc:

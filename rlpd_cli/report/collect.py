@@ -71,8 +71,11 @@ def domain_of(task: str, spec: dict[str, Any]) -> str:
 
 def config_id(spec: dict[str, Any]) -> str:
     """A run id without the seed: runs sharing it are seeds of one config."""
+    from rlpd_cli.specs import Budget
+
     task = {k: v for k, v in (spec.get("task") or {}).items() if k not in ("agent", "budget")}
-    blob = json.dumps({"task": task, "agent": spec.get("agent"), "budget": spec.get("budget")},
+    budget = {k: v for k, v in (spec.get("budget") or {}).items() if k not in Budget.UNHASHED}
+    blob = json.dumps({"task": task, "agent": spec.get("agent"), "budget": budget},
                       sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
 

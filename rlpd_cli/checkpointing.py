@@ -1,0 +1,111 @@
+"""The run's checkpoints: the newest one and the previous good one, and which of them a resume loads.
+
+    RUN/checkpoint/        the newest: agent.msgpack + buffer.npz + loop.json
+    RUN/checkpoint.prev/   the one before it, kept until the next save succeeds
+
+Each save is written to a sibling `.tmp` directory and renamed into place, so a crash never leaves half a
+checkpoint under either name. A checkpoint can still become unreadable afterwards (a full disk when the
+buffer was flushed, a truncated copy, bit rot): `load_latest` then falls back to the previous one, says so,
+and only when neither loads raises an error that names the remedy.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rlpd_cli.errors import RlpdError
+
+PREVIOUS_SUFFIX = ".prev"
+
+
+class CheckpointUnreadable(RlpdError):
+    """No checkpoint of a run can be loaded; the message says how to start the run over."""
+
+
+class Checkpoint:
+    """agent.msgpack + buffer.npz + loop.json, written to a sibling dir and renamed (never half-written)."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.previous = self.path.with_name(self.path.name + PREVIOUS_SUFFIX)
+
+    def exists(self) -> bool:
+        return any((p / "loop.json").exists() for p in (self.path, self.previous))
+
+    def save(self, agent: Any, buffer: Any, rng: np.random.Generator, state: Any) -> None:
+        from rlpd_cli.agents import save_agent
+
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        save_agent(agent, tmp / "agent.msgpack")
+        buffer.save(tmp / "buffer.npz")
+        (tmp / "loop.json").write_text(json.dumps({
+            "step": state.step, "episodes": state.episodes, "wall_time_s": state.wall_time_s,
+            "last_score": state.last_score, "rng": rng.bit_generator.state}))
+        # newest -> previous (dropping the one before), then the new one becomes the newest.
+        if (self.path / "loop.json").exists():
+            shutil.rmtree(self.previous, ignore_errors=True)
+            os.replace(self.path, self.previous)
+        else:
+            shutil.rmtree(self.path, ignore_errors=True)
+        os.replace(tmp, self.path)
+
+    def load(self, agent: Any, buffer: Any, path: Path | None = None) -> tuple[Any, Any, np.random.Generator, Any]:
+        """Load one checkpoint directory (the newest by default). Raises whatever reading it raises."""
+        from rlpd_cli.agents import load_agent
+        from rlpd_cli.train import LoopState
+
+        where = Path(path) if path is not None else self.path
+        meta = json.loads((where / "loop.json").read_text())
+        agent = load_agent(agent, where / "agent.msgpack")
+        buffer = buffer.load(where / "buffer.npz")
+        rng = np.random.default_rng()
+        rng.bit_generator.state = meta["rng"]
+        state = LoopState(step=int(meta["step"]), episodes=int(meta["episodes"]),
+                          wall_time_s=float(meta["wall_time_s"]), last_score=meta.get("last_score"))
+        return agent, buffer, rng, state
+
+    def load_latest(self, agent: Any, buffer: Any, warn: Callable[[str], None] = print
+                    ) -> tuple[Any, Any, np.random.Generator, Any] | None:
+        """The newest loadable checkpoint, falling back to the previous one; None when there is none.
+
+        `warn` is told when the newest one is unreadable and the previous one is used instead.
+        Raises CheckpointUnreadable, naming the remedy, when checkpoints exist and none loads.
+        """
+        failures: list[str] = []
+        for where in (self.path, self.previous):
+            if not where.exists():
+                continue
+            try:
+                restored = self.load(agent, buffer, where)
+            except Exception as exc:  # noqa: BLE001 - any unreadable file means: try the next one
+                failures.append(f"{where.name}/: {_reason(exc)}")
+                continue
+            if failures:
+                warn(f"checkpoint {failures[0]}; resumed from the previous checkpoint {where.name}/ "
+                     f"(step {restored[3].step}) instead")
+            return restored
+        if not failures:
+            return None
+        run = self.path.parent
+        raise CheckpointUnreadable(
+            f"{run}: no loadable checkpoint ({'; '.join(failures)})",
+            hint=f"start this run over: rerun the same command with --force, or delete {self.path} "
+                 f"and {self.previous} and rerun it")
+
+    def remove(self) -> None:
+        for where in (self.path, self.previous, self.path.with_name(self.path.name + ".tmp")):
+            shutil.rmtree(where, ignore_errors=True)
+
+
+def _reason(exc: BaseException) -> str:
+    text = getattr(exc, "message", None) or str(exc) or type(exc).__name__
+    return text.strip().splitlines()[0]

@@ -1,0 +1,130 @@
+"""Terminal output that scripts can use: tables that never cut a name, and the same rows as CSV or JSON.
+
+Every listing command (`tasks`, `factors`, `config`, `status`, `report`) builds plain rows (dicts) and
+hands them to `emit`, so `--format table|csv|json` show the same rows three ways:
+
+* table: a rich table. In a terminal, cells that do not fit wrap inside their column (never `…`); when
+  stdout is not a terminal (a pipe, a file, a notebook cell), the table is drawn at its natural width so a
+  line holds a whole row and `rlpd tasks | grep diverse` finds it;
+* csv: a header and one line per row (RFC 4180 quoting);
+* json: a list of objects (NaN written as null).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+from rich.text import Text
+
+from rlpd_cli.errors import RlpdError
+
+FORMATS = ("table", "csv", "json")
+FORMAT_HELP = ("Output format: table (human; never cuts names, also in a pipe), csv or json (the same rows, "
+               "for scripts).")
+_WIDE = 100_000  # wider than any row: a non-terminal table takes its natural width
+
+
+def check_format(fmt: str) -> str:
+    value = (fmt or "").strip().lower()
+    if value not in FORMATS:
+        raise RlpdError(f"--format {fmt!r}: expected one of {', '.join(FORMATS)}", hint="e.g. --format json")
+    return value
+
+
+def show(console: Console, renderable: Any) -> None:
+    """Print a table without cutting anything: wrapped cells in a terminal, natural width elsewhere."""
+    if isinstance(renderable, Table):
+        for column in renderable.columns:
+            column.overflow = "fold"
+            column.no_wrap = False
+    if console.is_terminal:
+        console.print(renderable)
+        return
+    wide = Console(file=console.file, width=_WIDE, color_system=None, highlight=False, soft_wrap=False,
+                   emoji=False)
+    wide.print(renderable)
+
+
+def emit(console: Console, rows: Sequence[dict[str, Any]], fmt: str, *, title: str | None = None,
+         columns: Sequence[str] | None = None, style: Callable[[str, Any], str | None] | None = None,
+         formatters: dict[str, Callable[[Any], str]] | None = None, caption: str | None = None) -> None:
+    """Rows as a table, CSV or JSON on stdout.
+
+    Only the table is dressed: `formatters[column](value)` writes a cell (default `cell_text`) and
+    `style(column, value)` colours it; CSV and JSON carry the raw values.
+    """
+    fmt = check_format(fmt)
+    cols = list(columns or (rows[0].keys() if rows else []))
+    if fmt == "json":
+        console.file.write(to_json(rows) + "\n")
+    elif fmt == "csv":
+        console.file.write(to_csv(rows, cols))
+    else:
+        table = Table(title=title, caption=caption)
+        for col in cols:
+            table.add_column(col)
+        for row in rows:
+            cells = []
+            for col in cols:
+                text = (formatters or {}).get(col, cell_text)(row.get(col))
+                tint = style(col, row.get(col)) if style else None
+                cells.append(Text(text, style=tint or ""))
+            table.add_row(*cells)
+        show(console, table)
+    console.file.flush()
+
+
+def cell_text(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return "-" if not math.isfinite(value) else f"{value:g}"
+    if isinstance(value, dict):
+        return ", ".join(f"{k}={v}" for k, v in value.items())
+    if isinstance(value, list | tuple):
+        return ", ".join(str(v) for v in value)
+    return str(value)
+
+
+def to_json(rows: Any) -> str:
+    return json.dumps(_clean(rows), indent=2, allow_nan=False)
+
+
+def to_csv(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> str:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(columns), extrasaction="ignore", lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: _csv_cell(row.get(k)) for k in columns})
+    return buf.getvalue()
+
+
+def _csv_cell(value: Any) -> Any:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return ""
+    if isinstance(value, dict | list | tuple):
+        return json.dumps(_clean(value))
+    return value
+
+
+def _clean(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    if hasattr(value, "item") and not isinstance(value, str | bytes):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, str | int | float | bool) or value is None:
+        return value
+    return str(value)
