@@ -53,9 +53,11 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     from rlpd_cli import agents
     from rlpd_cli.data import MixedSampler, ReplayBuffer
     from rlpd_cli.envs.registry import get_task
+    from rlpd_cli.tracking import open_sink
 
     cfg, budget = spec.agent, spec.budget
     task = get_task(spec.task)
+    sink = open_sink(spec, run_dir, task)  # trackers + videos (sets MUJOCO_GL before MuJoCo loads)
     offline = None
     if cfg.uses_offline_data:
         task.ensure_dataset()
@@ -87,8 +89,9 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
         result = task.evaluate(lambda o: agents.eval_actions(agent, o), budget.eval_episodes,
                                seed=10_000 + spec.seed)
         state.last_score = float(result["normalized_score"])
-        eval_log.append({"step": step, **result, "wall_time_s": state.wall_time_s + elapsed(),
-                         "env_steps_per_s": speed.rate()})
+        row = {"step": step, **result, "wall_time_s": state.wall_time_s + elapsed(), "env_steps_per_s": speed.rate()}
+        eval_log.append(row)
+        speed.pause(sink.eval(row, lambda o: agents.eval_actions(agent, o)))  # video time stays out of steps/s
         if not math.isfinite(state.last_score):
             state.last_score = None
 
@@ -131,9 +134,10 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
             speed.tick()
 
             if step % budget.log_every == 0 and metrics:
-                train_log.append({"step": step, **{k: float(v) for k, v in metrics.items()},
-                                  "steps_per_s": speed.rate(), "wall_time_s": wall_before + elapsed(),
-                                  "peak_rss_mb": peak_rss_mb()})
+                row = {"step": step, **{k: float(v) for k, v in metrics.items()}, "steps_per_s": speed.rate(),
+                       "wall_time_s": wall_before + elapsed(), "peak_rss_mb": peak_rss_mb()}
+                train_log.append(row)
+                sink.train(row)
             if step % budget.eval_every == 0 or step == budget.steps:
                 state.wall_time_s = wall_before + elapsed()
                 evaluate(step)
@@ -149,6 +153,8 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
         state.wall_time_s = wall_before + elapsed()
         ckpt.save(agent, buffer, rng, state)
         raise
+    finally:
+        sink.close()
     state.wall_time_s = wall_before + elapsed()
     _status(run_dir, state, budget.steps, speed.rate())
     ckpt.remove()  # a finished run is never resumed; its CSVs are the record
@@ -185,6 +191,10 @@ class Rate:
         self.times.append(time.perf_counter())
         if len(self.times) > self.window:
             del self.times[: len(self.times) - self.window]
+
+    def pause(self, seconds: float) -> None:
+        """Leave `seconds` spent on something else (a video) out of the rate."""
+        self.times = [t + seconds for t in self.times]
 
     def rate(self) -> float:
         if len(self.times) < 2:

@@ -163,16 +163,19 @@ class Task:
         self._cache["env_spec"] = (env_id, kwargs)
         return env_id, kwargs
 
-    def make_env(self, seed: int, *, eval: bool = False):
+    def make_env(self, seed: int, *, eval: bool = False, render_size: int | None = None):
         """A seeded env: flat float32 obs, actions in [-1, 1], TimeLimit at `horizon`.
 
         Online and evaluation envs are the same env (for AntMaze / PointMaze: the fixed start/goal
         evaluation env, as in D4RL); `eval` is accepted for symmetry. The env has been reset once with
         `seed` (and its action space seeded), so later `reset()` calls continue that random stream.
+        `render_size` makes `env.render()` return render_size x render_size RGB frames (videos).
         """
         from rlpd_cli.envs.wrappers import SuccessReward, make_quiet, standard_env
 
         env_id, kwargs = self._env_spec()
+        if render_size is not None:
+            kwargs = {**kwargs, "render_mode": "rgb_array", "width": render_size, "height": render_size}
         env = make_quiet(env_id, max_episode_steps=self.horizon, **kwargs)
         if "action_bounds" not in self._cache:
             self._cache["action_bounds"] = (env.action_space.low.astype(np.float64),

@@ -6,6 +6,7 @@
     summary.py   the summary table (per task, per domain, all tasks)
     tables.py    summary.csv / .md / .tex and the terminal table
     plots.py     curves, ablation panels, aggregate intervals, profiles, PoI, Q-values
+    html.py      index.html: the whole report in one self-contained page; links to the last videos
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import pandas as pd
 from rich.console import Console
 
 from rlpd_cli.errors import RlpdError
-from rlpd_cli.report import tables
+from rlpd_cli.report import html, tables
 from rlpd_cli.report.collect import collect
 from rlpd_cli.report.plots import Plotter
 from rlpd_cli.report.summary import Scores, summarize
@@ -68,12 +69,18 @@ def build_report(results_dir: Path, out: Path | None = None, formats: Sequence[s
     files = [tables.write_csv(result.summary, out / "summary.csv")]
     display = tables.display_frame(result.summary, ref, threshold)
     notes = _notes(result.summary, ref, threshold)
-    files.append(tables.write_markdown(display, notes + [f"warning: {w}" for w in result.warnings],
-                                       out / "summary.md"))
+    videos = html.latest_videos(collected.runs, results_dir)
+    md = tables.write_markdown(display, notes + [f"warning: {w}" for w in result.warnings], out / "summary.md")
+    with md.open("a") as f:
+        f.write(html.video_markdown(videos, out))
+    files.append(md)
     files.append(tables.write_latex(display, result.summary["scope"], " ".join(notes), out / "summary.tex"))
     files.append(_write_tidy(result.data, out / "data.csv"))
-    files += tables.write_resources(tables.resources_frame(collected.runs), out)
+    resources = tables.resources_frame(collected.runs)
+    files += tables.write_resources(resources, out)
     files += Plotter(scores, out, formats, ref, seed=seed).all(collected.factors)
+    files.append(html.write_html(out / "index.html", display, notes, result.warnings, files, resources, videos,
+                                 title=f"RLPD report: {results_dir.resolve().name}"))
     result.files = files
     if console is not None:
         tables.print_report(console, result.summary, ref, files, result.warnings)

@@ -151,6 +151,7 @@ def _read_meta(run: RunDir, rel: str, warnings: list[str]) -> dict[str, Any] | N
         "in_progress": state in IN_PROGRESS, "status_step": status.get("step"), "error": status.get("error"),
         "updated_at": float(updated), "path": rel, "run_id_key": rel,
         "wall_time_s": _num(status.get("wall_time_s")), "peak_rss_mb": _num(status.get("peak_rss_mb")),
+        "video_time_s": _num(status.get("video_time_s")),
         "factors": {factor_column(str(k)): str(v) for k, v in factors.items()} if isinstance(factors, dict) else {},
         "agent": spec.get("agent") if isinstance(spec.get("agent"), dict) else {},
     }

@@ -151,7 +151,9 @@ def print_report(console: Console, summary: pd.DataFrame, reference: str | None,
 def resources_frame(runs: pd.DataFrame) -> pd.DataFrame:
     """Per task x variant: wall time, env steps/s and peak memory of the runs (from status.json)."""
     frame = runs.assign(steps=pd.to_numeric(runs["status_step"], errors="coerce"))
-    frame["env_steps_per_s"] = frame["steps"] / frame["wall_time_s"]
+    # Time spent rendering evaluation videos is not training: it stays out of env steps/s.
+    video = frame["video_time_s"].fillna(0.0) if "video_time_s" in frame else 0.0
+    frame["env_steps_per_s"] = frame["steps"] / (frame["wall_time_s"] - video)
     grouped = frame.groupby(["task", "variant"], sort=False)
     return pd.DataFrame({
         "runs": grouped.size(),
@@ -175,7 +177,8 @@ def write_resources(frame: pd.DataFrame, out: Path) -> list[Path]:
         lines.append(f"| {row.task} | {row.variant} | {row.runs} | {_fmt_int(row.steps)} | "
                      f"{_fmt_s(row.wall_time_s_mean)} / {_fmt_s(row.wall_time_s_max)} | "
                      f"{_fmt_num(row.env_steps_per_s_mean, 1)} | {_fmt_num(row.peak_rss_mb_max, 0)} |")
-    lines += ["", "Wall time includes evaluation; env steps/s = steps / wall time; peak RSS of the worker process."]
+    lines += ["", "Wall time includes evaluation; env steps/s = steps / (wall time - video rendering time); "
+              "peak RSS of the worker process."]
     md_path.write_text("\n".join(lines) + "\n")
     return [csv_path, md_path]
 
