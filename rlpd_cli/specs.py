@@ -16,7 +16,7 @@ import difflib
 import hashlib
 import json
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -151,6 +151,12 @@ class Budget(_Model):
     eval_episodes: int = Field(100, ge=1, le=10_000, description="Episodes per evaluation (paper: 100).")
     log_every: int = Field(1_000, ge=1, description="Env steps between rows of train.csv.")
     checkpoint_every: int = Field(50_000, ge=1, description="Env steps between checkpoints (for resume).")
+    video_every: int = Field(0, ge=0, description=(
+        "Render one evaluation episode to RUN/videos/step_<n>.mp4 at every evaluation whose step is a "
+        "multiple of this (1 = every evaluation; 0 = no videos). Does not change results: not in the run id."))
+
+    # Fields that only add output: left out of the run id, so turning them on keeps a run's id and results.
+    UNHASHED: ClassVar[frozenset[str]] = frozenset({"video_every"})
 
 
 class TaskEntry(_Model):
@@ -182,6 +188,23 @@ class LauncherConfig(_Model):
         "submitit executor parameters, e.g. {partition: gpu, timeout_min: 600, gpus_per_node: 1}."))
 
 
+class LoggingConfig(_Model):
+    """Experiment trackers each run also logs to. The CSVs stay the record; a failing tracker never fails a run."""
+
+    trackers: list[Literal["wandb", "tensorboard"]] = Field(default_factory=list, description=(
+        "wandb (pip install -e '.[wandb]'): one W&B run per rlpd run; tensorboard (.[tensorboard]): event files "
+        "in RUN/tensorboard/. `--log wandb,tensorboard` sets this."))
+    wandb_project: str = Field("rlpd", description="W&B project.")
+    wandb_entity: str | None = Field(None, description="W&B entity (team or user); None = your default.")
+    wandb_mode: Literal["online", "offline", "disabled"] | None = Field(None, description=(
+        "W&B mode; None = W&B's own default (WANDB_MODE, else online)."))
+
+    @field_validator("trackers")
+    @classmethod
+    def _unique(cls, value: list[str]) -> list[str]:
+        return list(dict.fromkeys(value))
+
+
 class Overrides(_Model):
     """Fields that win over everything else (what `--set` writes)."""
 
@@ -200,6 +223,7 @@ class Suite(_Model):
     tasks: list[TaskEntry] = Field(min_length=1)
     variants: dict[str, dict[str, Any]] = Field(default_factory=lambda: {"rlpd": {}})
     launcher: LauncherConfig = Field(default_factory=LauncherConfig)
+    logging: LoggingConfig = Field(default_factory=LoggingConfig, description="Experiment trackers (W&B, TensorBoard).")
     overrides: Overrides = Field(default_factory=lambda: Overrides(), description=(
         "Agent/budget fields that win over every task and variant; `--set agent.X=V` writes here."))
 
@@ -244,17 +268,19 @@ class RunSpec(_Model):
     agent: AgentConfig
     budget: Budget
     factors: dict[str, str] = Field(default_factory=dict, description="Ablation factor -> level of this run.")
+    logging: LoggingConfig = Field(default_factory=LoggingConfig, description="Trackers (not in the run id).")
 
     @property
     def run_id(self) -> str:
         """Hash of what determines the result: the resolved task, agent, budget and seed.
 
-        The suite and variant names are labels and are left out; a changed config is a new run.
+        The suite and variant names are labels and are left out, and so are the trackers (`logging`) and
+        the budget's output-only fields (Budget.UNHASHED); a changed config is a new run.
         """
         payload = {
             "task": self.task.model_dump(mode="json", exclude={"agent", "budget"}),
             "agent": self.agent.model_dump(mode="json"),
-            "budget": self.budget.model_dump(mode="json"),
+            "budget": self.budget.model_dump(mode="json", exclude=set(Budget.UNHASHED)),
             "seed": self.seed,
         }
         blob = json.dumps(payload, sort_keys=True, separators=(",", ":"))
@@ -333,38 +359,47 @@ def check_suite(suite: Suite, path: Path, root: yaml.Node | None) -> None:
             line = _line_of(root, ("tasks", i))
             raise SuiteError(f"{path}{line}: tasks[{i}]: unknown task {entry.name!r}", hint=hint)
     for i, entry in enumerate(suite.tasks):
+        try:
+            resolve_budget(suite, entry)
+        except ValidationError as exc:
+            raise SuiteError(_resolve_error(exc, suite, i, None, path, root, "budget"),
+                             hint=_field_hint(exc, Budget)) from None
         for variant, fields in suite.variants.items():
             try:
                 resolve_agent([suite.agent, entry.agent], fields, suite.overrides.agent)
-                resolve_budget(suite, entry)
             except ValidationError as exc:
-                raise SuiteError(_resolve_error(exc, suite, i, variant, path, root), hint=_field_hint(exc)) from None
+                raise SuiteError(_resolve_error(exc, suite, i, variant, path, root, "agent"),
+                                 hint=_field_hint(exc, AgentConfig)) from None
 
 
 def resolve_budget(suite: Suite, entry: TaskEntry) -> Budget:
     return Budget(**{**suite.budget.model_dump(), **entry.budget, **suite.overrides.budget})
 
 
-def _resolve_error(exc: ValidationError, suite: Suite, task_index: int, variant: str, path: Path,
-                   root: yaml.Node | None) -> str:
+def _resolve_error(exc: ValidationError, suite: Suite, task_index: int, variant: str | None, path: Path,
+                   root: yaml.Node | None, section: Literal["agent", "budget"]) -> str:
     """Point an agent/budget error at the layer that set the offending field."""
     entry = suite.tasks[task_index]
+    model = AgentConfig if section == "agent" else Budget
+    overrides = getattr(suite.overrides, section)
     lines = []
     for err in exc.errors():
         field = str(err["loc"][0]) if err["loc"] else ""
-        if field in suite.overrides.agent or field in suite.overrides.budget:
-            where = f"--set {field}={suite.overrides.agent.get(field, suite.overrides.budget.get(field))}"
-        elif field in suite.variants[variant]:
+        if field in overrides:
+            where = f"--set {section}.{field}={overrides[field]}"
+        elif variant is not None and field in suite.variants[variant]:
             where = f"{path}{_line_of(root, ('variants', variant, field))}"
-        elif field in entry.agent or field in entry.budget:
-            section = "agent" if field in entry.agent else "budget"
+        elif field in getattr(entry, section):
             where = f"{path}{_line_of(root, ('tasks', task_index, section, field))}"
-        elif field in suite.agent:
+        elif section == "agent" and field in suite.agent:
             where = f"{path}{_line_of(root, ('agent', field))}"
+        elif section == "budget" and field in suite.budget.model_fields_set:
+            where = f"{path}{_line_of(root, ('budget', field))}"
         else:
-            where = f"{path}{_line_of(root, ('variants', variant))}"
-        label = f"agent.{field}" if field else "agent"
-        lines.append(f"{where}: {label} (task {entry.name!r}, variant {variant!r}): {_error_text(err)}")
+            where = f"{path}{_line_of(root, ('variants', variant) if variant else ('tasks', task_index))}"
+        label = f"{section}.{field}" if field else section
+        context = f"task {entry.name!r}" + (f", variant {variant!r}" if variant is not None else "")
+        lines.append(f"{where}: {label} ({context}): {_error_text(err, model)}")
     return "\n".join(lines)
 
 
@@ -379,11 +414,16 @@ def _format_errors(exc: ValidationError, path: Path, root: yaml.Node | None,
     return "\n".join(lines)
 
 
-def _error_text(err: dict[str, Any]) -> str:
+def _error_text(err: dict[str, Any], model: type[BaseModel] | None = None) -> str:
+    """One error's message; an unknown key gets a close match or the list of keys valid where it stands.
+
+    `model` is the model the key was validated against when `loc` alone cannot say (agent and budget
+    fields resolved outside the suite, e.g. from `--set agent.X=...`).
+    """
     loc = err["loc"]
     if err["type"] == "extra_forbidden" and loc:
         key = str(loc[-1])
-        choices = _allowed_keys(loc)
+        choices = list(model.model_fields) if model is not None and len(loc) == 1 else _allowed_keys(loc)
         close = difflib.get_close_matches(key, choices, n=1, cutoff=0.6)
         suggestion = f"; did you mean {close[0]!r}?" if close else f"; allowed keys: {', '.join(sorted(choices))}"
         return f"unknown key {key!r}{suggestion}"
@@ -405,13 +445,14 @@ def _allowed_keys(loc: tuple[Any, ...]) -> list[str]:
     return list(model.model_fields)
 
 
-def _field_hint(exc: ValidationError) -> str | None:
+def _field_hint(exc: ValidationError, model: type[BaseModel] = AgentConfig) -> str | None:
+    where = "`rlpd config` for every agent field" if model is AgentConfig else "the suite format in the README"
     for err in exc.errors():
         if err["type"] == "extra_forbidden":
-            close = difflib.get_close_matches(str(err["loc"][-1]), list(AgentConfig.model_fields), n=1)
+            close = difflib.get_close_matches(str(err["loc"][-1]), list(model.model_fields), n=1)
             if close:
-                return f"did you mean {close[0]!r}? (see `rlpd config` for every agent field)"
-            return "see `rlpd config` for every agent field"
+                return f"did you mean {close[0]!r}? (see {where})"
+            return f"see {where}"
     return None
 
 

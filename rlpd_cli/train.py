@@ -10,19 +10,17 @@ Algorithm 1 of the paper, with the batch composition decided by the sampler:
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import resource
-import shutil
 import threading
 import time
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from rlpd_cli.checkpointing import Checkpoint
 from rlpd_cli.errors import Diverged
 from rlpd_cli.results import RunDir
 from rlpd_cli.specs import RunSpec
@@ -55,9 +53,11 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     from rlpd_cli import agents
     from rlpd_cli.data import MixedSampler, ReplayBuffer
     from rlpd_cli.envs.registry import get_task
+    from rlpd_cli.tracking import open_sink
 
     cfg, budget = spec.agent, spec.budget
     task = get_task(spec.task)
+    sink = open_sink(spec, run_dir, task)  # trackers + videos (sets MUJOCO_GL before MuJoCo loads)
     offline = None
     if cfg.uses_offline_data:
         task.ensure_dataset()
@@ -72,12 +72,14 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     state = LoopState()
 
     ckpt = Checkpoint(run_dir.checkpoint_dir)
-    if ckpt.exists():
-        agent, buffer, rng, state = ckpt.load(agent, buffer)
-        run_dir.eval_log().truncate_after(state.step)
-        run_dir.train_log().truncate_after(state.step)
+    restored = ckpt.load_latest(agent, buffer, warn=lambda note: _warn(run_dir, note))
+    if restored is not None:
+        agent, buffer, rng, state = restored
     elif cfg.buffer == "initialize" and offline is not None:
         buffer.extend(offline)  # SACfD: offline data lives in the replay buffer, sampled uniformly
+    # Rows logged after the restored step (or by a start that left no checkpoint) will be produced again.
+    run_dir.eval_log().truncate_after(state.step if restored is not None else -1)
+    run_dir.train_log().truncate_after(state.step if restored is not None else -1)
 
     sampler = MixedSampler(buffer, offline if cfg.buffer == "symmetric" else None,
                            cfg.batch_size, cfg.offline_batch_size)
@@ -87,8 +89,9 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
         result = task.evaluate(lambda o: agents.eval_actions(agent, o), budget.eval_episodes,
                                seed=10_000 + spec.seed)
         state.last_score = float(result["normalized_score"])
-        eval_log.append({"step": step, **result, "wall_time_s": state.wall_time_s + elapsed(),
-                         "env_steps_per_s": speed.rate()})
+        row = {"step": step, **result, "wall_time_s": state.wall_time_s + elapsed(), "env_steps_per_s": speed.rate()}
+        eval_log.append(row)
+        speed.pause(sink.eval(row, lambda o: agents.eval_actions(agent, o)))  # video time stays out of steps/s
         if not math.isfinite(state.last_score):
             state.last_score = None
 
@@ -134,9 +137,10 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
             speed.tick()
 
             if step % budget.log_every == 0 and metrics:
-                train_log.append({"step": step, **{k: float(v) for k, v in metrics.items()},
-                                  **episodes.flush(), "steps_per_s": speed.rate(), "wall_time_s": wall_before + elapsed(),
-                                  "peak_rss_mb": peak_rss_mb()})
+                row = {"step": step, **{k: float(v) for k, v in metrics.items()}, **episodes.flush(),
+                       "steps_per_s": speed.rate(), "wall_time_s": wall_before + elapsed(), "peak_rss_mb": peak_rss_mb()}
+                train_log.append(row)
+                sink.train(row)
             if step % budget.eval_every == 0 or step == budget.steps:
                 state.wall_time_s = wall_before + elapsed()
                 evaluate(step)
@@ -152,10 +156,18 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
         state.wall_time_s = wall_before + elapsed()
         ckpt.save(agent, buffer, rng, state)
         raise
+    finally:
+        sink.close()
     state.wall_time_s = wall_before + elapsed()
     _status(run_dir, state, budget.steps, speed.rate())
     ckpt.remove()  # a finished run is never resumed; its CSVs are the record
     return state
+
+
+def _warn(run_dir: RunDir, note: str) -> None:
+    """A warning for worker.log and status.json (`rlpd status` shows it)."""
+    print(f"warning: {note}", flush=True)
+    run_dir.update_status(warning=note)
 
 
 def check_finite(metrics: dict[str, Any], step: int) -> None:
@@ -215,6 +227,10 @@ class Rate:
         if len(self.times) > self.window:
             del self.times[: len(self.times) - self.window]
 
+    def pause(self, seconds: float) -> None:
+        """Leave `seconds` spent on something else (a video) out of the rate."""
+        self.times = [t + seconds for t in self.times]
+
     def rate(self) -> float:
         if len(self.times) < 2:
             return 0.0
@@ -223,45 +239,3 @@ class Rate:
 
 def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
-class Checkpoint:
-    """agent.msgpack + buffer.npz + loop.json, written to a sibling dir and renamed (never half-written)."""
-
-    def __init__(self, path: Path):
-        self.path = Path(path)
-
-    def exists(self) -> bool:
-        return (self.path / "loop.json").exists()
-
-    def save(self, agent: Any, buffer: Any, rng: np.random.Generator, state: LoopState) -> None:
-        from rlpd_cli.agents import save_agent
-
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir(parents=True)
-        save_agent(agent, tmp / "agent.msgpack")
-        buffer.save(tmp / "buffer.npz")
-        (tmp / "loop.json").write_text(json.dumps({
-            "step": state.step, "episodes": state.episodes, "wall_time_s": state.wall_time_s,
-            "last_score": state.last_score, "rng": rng.bit_generator.state}))
-        old = self.path.with_name(self.path.name + ".old")
-        if self.path.exists():
-            os.replace(self.path, old)
-        os.replace(tmp, self.path)
-        shutil.rmtree(old, ignore_errors=True)
-
-    def load(self, agent: Any, buffer: Any) -> tuple[Any, Any, np.random.Generator, LoopState]:
-        from rlpd_cli.agents import load_agent
-
-        meta = json.loads((self.path / "loop.json").read_text())
-        agent = load_agent(agent, self.path / "agent.msgpack")
-        buffer = buffer.load(self.path / "buffer.npz")
-        rng = np.random.default_rng()
-        rng.bit_generator.state = meta["rng"]
-        state = LoopState(step=meta["step"], episodes=meta["episodes"], wall_time_s=meta["wall_time_s"],
-                          last_score=meta.get("last_score"))
-        return agent, buffer, rng, state
-
-    def remove(self) -> None:
-        shutil.rmtree(self.path, ignore_errors=True)

@@ -71,8 +71,11 @@ def domain_of(task: str, spec: dict[str, Any]) -> str:
 
 def config_id(spec: dict[str, Any]) -> str:
     """A run id without the seed: runs sharing it are seeds of one config."""
+    from rlpd_cli.specs import Budget
+
     task = {k: v for k, v in (spec.get("task") or {}).items() if k not in ("agent", "budget")}
-    blob = json.dumps({"task": task, "agent": spec.get("agent"), "budget": spec.get("budget")},
+    budget = {k: v for k, v in (spec.get("budget") or {}).items() if k not in Budget.UNHASHED}
+    blob = json.dumps({"task": task, "agent": spec.get("agent"), "budget": budget},
                       sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
@@ -148,6 +151,7 @@ def _read_meta(run: RunDir, rel: str, warnings: list[str]) -> dict[str, Any] | N
         "in_progress": state in IN_PROGRESS, "status_step": status.get("step"), "error": status.get("error"),
         "updated_at": float(updated), "path": rel, "run_id_key": rel,
         "wall_time_s": _num(status.get("wall_time_s")), "peak_rss_mb": _num(status.get("peak_rss_mb")),
+        "video_time_s": _num(status.get("video_time_s")),
         "factors": {factor_column(str(k)): str(v) for k, v in factors.items()} if isinstance(factors, dict) else {},
         "agent": spec.get("agent") if isinstance(spec.get("agent"), dict) else {},
     }
