@@ -220,12 +220,25 @@ def report(
     out: Annotated[Path | None, typer.Option("--out", help="Where to write (default RESULTS_DIR/report).")] = None,
     formats: Annotated[str, typer.Option("--formats", help="Figure formats, comma-separated: png,svg,pdf.")] = "png",
     reference: Annotated[str, typer.Option("--reference", help="Variant for probability of improvement.")] = "rlpd",
+    label: Annotated[list[str] | None, typer.Option("--label", help=(
+        "VARIANT=NAME: the variant's name in figures, e.g. --label iql='Prior SoTA (IQL)'; wins over the "
+        "variant's `label:` in the suite. Repeatable."))] = None,
 ) -> None:
-    """Tables, learning curves, aggregate statistics and ablation plots from run directories."""
+    """Tables, learning curves, aggregate statistics and ablation plots from run directories.
+
+    curves_domains.png is the paper's main figure per domain (every variant of the results, e.g. RLPD,
+    SACfD, the prior SoTA and Online); offline pre-training (IQL) is drawn shaded at negative steps.
+    """
     from rlpd_cli.report import build_report
 
+    names = {}
+    for item in label or []:
+        variant, sep, name = item.partition("=")
+        if not sep or not variant.strip() or not name.strip():
+            raise RlpdError(f"--label {item!r}: expected VARIANT=NAME, e.g. --label iql='Prior SoTA (IQL)'")
+        names[variant.strip()] = name.strip()
     build_report(results_dir, out=out, formats=tuple(_csv(formats) or ["png"]), reference=reference,
-                 console=console)
+                 console=console, labels=names)
 
 
 # -- rlpd data ... ---------------------------------------------------------------------------------------

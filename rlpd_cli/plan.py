@@ -9,7 +9,7 @@ from typing import Any
 
 from rlpd_cli.errors import SuiteError
 from rlpd_cli.results import RunDir, run_dir_for
-from rlpd_cli.specs import RunSpec, Suite, resolve_agent, resolve_budget
+from rlpd_cli.specs import RunSpec, Suite, resolve_agent, resolve_budget, split_variant
 
 # A variant: agent field overrides, plus the ablation factor levels it stands for (empty for plain variants).
 Variant = tuple[dict[str, Any], dict[str, str]]
@@ -51,13 +51,14 @@ def plan_suite(
         raise SuiteError(f"--seeds {seeds}: need at least one seed")
     runs = []
     for entry in entries:
-        budget = resolve_budget(suite, entry)
         for name in chosen_variants:
             fields, factors = table[name]
+            fields, label = split_variant(fields)
             agent = resolve_agent([suite.agent, entry.agent], fields, suite.overrides.agent)
+            budget = resolve_budget(suite, entry, agent)
             for seed in seed_list:
                 spec = RunSpec(suite=suite.name, task=entry, variant=name, seed=seed, agent=agent,
-                               budget=budget, factors=factors)
+                               budget=budget, factors=factors, label=label)
                 runs.append(PlannedRun(spec, RunDir(run_dir_for(out, spec))))
     return runs
 

@@ -50,6 +50,36 @@ ALGO_PRESETS: dict[str, dict[str, Any]] = {
     # Plain online SAC (Haarnoja et al.): the sanity baseline.
     "sac": {"buffer": "symmetric", "offline_ratio": 0.0, "ensemble_size": 2, "num_min_qs": 2,
             "critic_layer_norm": False, "utd": 1, "backup_entropy": True},
+    # The paper's "prior SoTA" (Fig. 1): IQL + fine-tuning (Kostrikov, Nair, Levine 2022), a twin-Q critic
+    # without LayerNorm, one update per step, offline data kept in the replay buffer (rlpd_cli/agents/iql.py).
+    "iql_finetune": {"buffer": "initialize", "ensemble_size": 2, "num_min_qs": 2, "critic_layer_norm": False,
+                     "utd": 1},
+    # Behaviour cloning: the tanh-Gaussian actor by maximum likelihood on the offline data (agents/bc.py).
+    "bc": {"buffer": "initialize", "utd": 1},
+}
+
+# IQL's per-domain hyperparameters, applied when algo is iql_finetune and `preset` names the domain.
+# Source: the official code, github.com/ikostrikov/implicit_q_learning configs/ (antmaze_finetune_config.py:
+# expectile 0.9, temperature 10, no lr decay; mujoco_config.py: 0.7, 3.0; kitchen_config.py, also used for
+# Adroit: 0.7, 0.5, dropout 0.1), train_finetune.py (AntMaze reward r - 1, which our AntMaze tasks already
+# apply; locomotion rewards times 1000 / (max - min dataset episode return)); paper Appendix B.
+IQL_DOMAIN_PRESETS: dict[str, dict[str, Any]] = {
+    "antmaze": {"expectile": 0.9, "awr_beta": 10.0},
+    "locomotion": {"expectile": 0.7, "awr_beta": 3.0, "reward_return_scale": True},
+    "adroit": {"expectile": 0.7, "awr_beta": 0.5, "actor_dropout": 0.1},
+}
+# Algorithms with an offline pre-training phase (budget.pretrain_steps), and those that never touch the env
+# except to evaluate (budget.steps counts gradient steps for them).
+PRETRAINING_ALGOS = ("iql_finetune",)
+OFFLINE_ONLY_ALGOS = ("bc",)
+
+# Fields added after run ids were first published: left out of the run-id hash while at their default, so
+# every run planned before they existed keeps its id (and is not rerun). Add new AgentConfig / Budget fields
+# here; tests/test_specs.py pins the id of a fixed RunSpec.
+HASH_OMIT_AT_DEFAULT: dict[str, tuple[str, ...]] = {
+    "agent": ("expectile", "awr_beta", "awr_max_weight", "value_lr", "actor_dropout", "actor_lr_cosine_steps",
+              "reward_return_scale"),
+    "budget": ("pretrain_steps", "pretrain_eval_every"),
 }
 
 
@@ -60,8 +90,11 @@ class _Model(BaseModel):
 class AgentConfig(_Model):
     """Every hyperparameter of the learner. Defaults are the paper's Table 1."""
 
-    algo: Literal["rlpd", "sacfd", "sac_offline", "sac_ln_offline", "online", "sac"] = Field(
-        "rlpd", description="Named method preset applied on top of the suite's agent (see ALGO_PRESETS).")
+    algo: Literal["rlpd", "sacfd", "sac_offline", "sac_ln_offline", "online", "sac", "iql_finetune", "bc"] = Field(
+        "rlpd", description=(
+            "Named method preset applied on top of the suite's agent (see ALGO_PRESETS). iql_finetune: IQL "
+            "pre-trained offline for budget.pretrain_steps, then fine-tuned online (Kostrikov et al. 2022); "
+            "bc: behaviour cloning on the offline data (budget.steps counts its gradient steps)."))
     preset: Literal["locomotion", "antmaze", "adroit", "dmc_pixels"] | None = Field(
         None, description="Per-domain switches of the paper's Table 2 (CDQ, entropy backup, depth).")
 
@@ -96,10 +129,35 @@ class AgentConfig(_Model):
     init_temperature: float = Field(1.0, gt=0.0, le=100.0, description="Initial entropy temperature alpha.")
     target_entropy: float | None = Field(None, description="Target entropy; None means -dim(A)/2 (Table 1).")
 
+    # IQL (algo: iql_finetune). Defaults: the official code's mujoco_config.py; `preset` applies the
+    # per-domain values of IQL_DOMAIN_PRESETS (github.com/ikostrikov/implicit_q_learning, configs/).
+    expectile: float = Field(0.7, gt=0.0, lt=1.0, description=(
+        "IQL: expectile tau of the value regression V(s) on min_i Q'_i(s,a) (0.5 = mean; official configs: "
+        "0.9 antmaze_finetune_config.py, 0.7 mujoco_config.py and kitchen_config.py)."))
+    awr_beta: float = Field(3.0, ge=0.0, le=1000.0, description=(
+        "IQL: inverse temperature beta of the policy extraction weights exp(beta * (Q - V)) (official "
+        "'temperature': 10 antmaze, 3 mujoco, 0.5 kitchen/Adroit)."))
+    awr_max_weight: float = Field(100.0, gt=0.0, description=(
+        "IQL: advantage weights are clipped at this value (100 in the official actor.py)."))
+    value_lr: float = Field(3e-4, gt=0.0, le=1.0, description="IQL: Adam learning rate of V (official 3e-4).")
+    actor_dropout: float = Field(0.0, ge=0.0, lt=1.0, description=(
+        "IQL: dropout in the policy MLP while it trains (official kitchen_config.py / Adroit: 0.1)."))
+    actor_lr_cosine_steps: int = Field(0, ge=0, description=(
+        "IQL: cosine-decay the actor learning rate to 0 over this many updates; 0 = constant (the official "
+        "offline default decays over 1e6 steps; its fine-tuning config antmaze_finetune_config.py does not)."))
+    reward_return_scale: bool = Field(False, description=(
+        "IQL: multiply training rewards (offline and online) by 1000 / (max - min episode return of the "
+        "dataset), as the official train_finetune.py does for locomotion."))
+
     @model_validator(mode="after")
     def _check(self) -> AgentConfig:
         if self.num_min_qs > self.ensemble_size:
             raise ValueError(f"num_min_qs ({self.num_min_qs}) must be <= ensemble_size ({self.ensemble_size})")
+        if self.algo == "iql_finetune" and self.num_min_qs != self.ensemble_size:
+            raise ValueError(f"iql_finetune takes the minimum over all critics: num_min_qs ({self.num_min_qs}) "
+                             f"must equal ensemble_size ({self.ensemble_size})")
+        if self.algo in (*PRETRAINING_ALGOS, *OFFLINE_ONLY_ALGOS) and self.buffer != "initialize":
+            raise ValueError(f"{self.algo} keeps its offline data in the replay buffer: buffer must be 'initialize'")
         if self.critic_dropout > 0 and not self.critic_layer_norm:
             # DroQ pairs dropout with LayerNorm; without it the combination is not the paper's Fig. 9 arm.
             raise ValueError("critic_dropout needs critic_layer_norm: true (DroQ uses dropout with LayerNorm)")
@@ -115,6 +173,16 @@ class AgentConfig(_Model):
     @property
     def uses_offline_data(self) -> bool:
         return self.buffer == "initialize" or self.offline_ratio > 0
+
+    @property
+    def pretrains(self) -> bool:
+        """Has an offline pre-training phase of budget.pretrain_steps gradient steps."""
+        return self.algo in PRETRAINING_ALGOS
+
+    @property
+    def offline_only(self) -> bool:
+        """Never steps the env except to evaluate; budget.steps counts its gradient steps."""
+        return self.algo in OFFLINE_ONLY_ALGOS
 
 
 def resolve_agent(base: list[dict[str, Any]], variant: dict[str, Any] | None = None,
@@ -132,6 +200,8 @@ def resolve_agent(base: list[dict[str, Any]], variant: dict[str, Any] | None = N
     # Unknown preset/algo names fall through to pydantic, which lists the allowed values.
     domain = DOMAIN_PRESETS.get(preset, {}) if isinstance(preset, str) else {}
     algo_fields = ALGO_PRESETS.get(algo, {}) if isinstance(algo, str) else {}
+    if algo == "iql_finetune" and isinstance(preset, str):
+        algo_fields = {**algo_fields, **IQL_DOMAIN_PRESETS.get(preset, {})}
     resolved: dict[str, Any] = dict(domain)
     for layer in base:
         resolved.update(layer or {})
@@ -144,13 +214,21 @@ def resolve_agent(base: list[dict[str, Any]], variant: dict[str, Any] | None = N
 class Budget(_Model):
     """How long a run trains and how often it evaluates."""
 
-    steps: int = Field(300_000, ge=1, le=100_000_000, description="Environment steps of online interaction.")
+    steps: int = Field(300_000, ge=1, le=100_000_000, description=(
+        "Environment steps of online interaction (for bc, which never acts: its gradient steps)."))
     start_training: int = Field(5_000, ge=0, description=(
-        "Env steps with uniform random actions before the first update (online buffer warm-up)."))
+        "Env steps with uniform random actions before the first update (online buffer warm-up); ignored by "
+        "iql_finetune (acts with its pre-trained policy from step 1) and bc (never acts)."))
     eval_every: int = Field(5_000, ge=1, description="Env steps between evaluations (also at step 0 and the end).")
     eval_episodes: int = Field(100, ge=1, le=10_000, description="Episodes per evaluation (paper: 100).")
     log_every: int = Field(1_000, ge=1, description="Env steps between rows of train.csv.")
-    checkpoint_every: int = Field(50_000, ge=1, description="Env steps between checkpoints (for resume).")
+    checkpoint_every: int = Field(50_000, ge=1, description=(
+        "Env steps between checkpoints (for resume); gradient steps during pre-training."))
+    pretrain_steps: int = Field(0, ge=0, le=100_000_000, description=(
+        "Offline gradient steps before the online phase, for algos that pre-train (iql_finetune); logged at "
+        "steps -pretrain_steps..0. Set to 0 in the resolved run of every other algo (they ignore it)."))
+    pretrain_eval_every: int | None = Field(None, ge=1, description=(
+        "Gradient steps between evaluations during pre-training; None means eval_every."))
 
 
 class TaskEntry(_Model):
@@ -198,7 +276,9 @@ class Suite(_Model):
     budget: Budget = Field(default_factory=Budget)
     agent: dict[str, Any] = Field(default_factory=dict, description="Base agent: AgentConfig fields.")
     tasks: list[TaskEntry] = Field(min_length=1)
-    variants: dict[str, dict[str, Any]] = Field(default_factory=lambda: {"rlpd": {}})
+    variants: dict[str, dict[str, Any]] = Field(default_factory=lambda: {"rlpd": {}}, description=(
+        "Variant name -> agent fields (e.g. {algo: iql_finetune}); a `label:` key is not an agent field but the "
+        "variant's name in figures (e.g. 'Prior SoTA (IQL)')."))
     launcher: LauncherConfig = Field(default_factory=LauncherConfig)
     overrides: Overrides = Field(default_factory=lambda: Overrides(), description=(
         "Agent/budget fields that win over every task and variant; `--set agent.X=V` writes here."))
@@ -244,6 +324,7 @@ class RunSpec(_Model):
     agent: AgentConfig
     budget: Budget
     factors: dict[str, str] = Field(default_factory=dict, description="Ablation factor -> level of this run.")
+    label: str | None = Field(None, description="The variant's display name in figures (variant `label:`).")
 
     @property
     def run_id(self) -> str:
@@ -253,12 +334,20 @@ class RunSpec(_Model):
         """
         payload = {
             "task": self.task.model_dump(mode="json", exclude={"agent", "budget"}),
-            "agent": self.agent.model_dump(mode="json"),
-            "budget": self.budget.model_dump(mode="json"),
+            "agent": hashed_fields("agent", self.agent.model_dump(mode="json")),
+            "budget": hashed_fields("budget", self.budget.model_dump(mode="json")),
             "seed": self.seed,
         }
         blob = json.dumps(payload, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+def hashed_fields(section: str, dumped: dict[str, Any]) -> dict[str, Any]:
+    """`dumped` (an AgentConfig / Budget model_dump) without the HASH_OMIT_AT_DEFAULT fields at their default."""
+    model = {"agent": AgentConfig, "budget": Budget}[section]
+    omit = {name for name in HASH_OMIT_AT_DEFAULT[section]
+            if name in dumped and dumped[name] == model.model_fields[name].default}
+    return {k: v for k, v in dumped.items() if k not in omit}
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -335,14 +424,25 @@ def check_suite(suite: Suite, path: Path, root: yaml.Node | None) -> None:
     for i, entry in enumerate(suite.tasks):
         for variant, fields in suite.variants.items():
             try:
-                resolve_agent([suite.agent, entry.agent], fields, suite.overrides.agent)
-                resolve_budget(suite, entry)
+                agent = resolve_agent([suite.agent, entry.agent], split_variant(fields)[0], suite.overrides.agent)
+                resolve_budget(suite, entry, agent)
             except ValidationError as exc:
                 raise SuiteError(_resolve_error(exc, suite, i, variant, path, root), hint=_field_hint(exc)) from None
 
 
-def resolve_budget(suite: Suite, entry: TaskEntry) -> Budget:
-    return Budget(**{**suite.budget.model_dump(), **entry.budget, **suite.overrides.budget})
+def resolve_budget(suite: Suite, entry: TaskEntry, agent: AgentConfig | None = None) -> Budget:
+    """The task's budget; with `agent`, pretrain_steps is 0 unless the algo pre-trains (others ignore it)."""
+    budget = Budget(**{**suite.budget.model_dump(), **entry.budget, **suite.overrides.budget})
+    if agent is not None and not agent.pretrains:
+        budget = budget.model_copy(update={"pretrain_steps": 0, "pretrain_eval_every": None})
+    return budget
+
+
+def split_variant(fields: dict[str, Any]) -> tuple[dict[str, Any], str | None]:
+    """A variant's (agent fields, display label): `label:` names the variant in figures, e.g. "Prior SoTA"."""
+    fields = dict(fields or {})
+    label = fields.pop("label", None)
+    return fields, (None if label is None else str(label))
 
 
 def _resolve_error(exc: ValidationError, suite: Suite, task_index: int, variant: str, path: Path,

@@ -117,3 +117,55 @@ def sample_tanh_normal(key: jax.Array, mean: jax.Array, log_std: jax.Array) -> t
     log_normal = -0.5 * eps**2 - log_std - 0.5 * jnp.log(2.0 * jnp.pi)
     log_det = 2.0 * (jnp.log(2.0) - u - jax.nn.softplus(-2.0 * u))
     return jnp.tanh(u), jnp.sum(log_normal - log_det, axis=-1)
+
+
+IQL_LOG_STD_MIN = -5.0  # official IQL policy: log_std_min=-5.0 (learner.py), max 2.0 (policy.py)
+
+
+class GaussianPolicy(nn.Module):
+    """IQL's policy: N(tanh(μ_φ(s)), σ²) with a state-independent log σ (a parameter, 0 at init, clipped).
+
+    The original IQL policy (state_dependent_std=False, tanh_squash_distribution=False): the tanh is on the
+    mean, not on the sample, so the AWR log-likelihood of a dataset action needs no atanh and stays finite at
+    |a| = 1. Samples are clipped to the action box when acting, as the official code does.
+    """
+
+    act_dim: int
+    hidden_dims: Sequence[int]
+    dropout_rate: float = 0.0
+
+    @nn.compact
+    def __call__(self, observations: jax.Array, training: bool = False) -> tuple[jax.Array, jax.Array]:
+        x = MLP(self.hidden_dims, dropout_rate=self.dropout_rate)(observations, training)
+        mean = jnp.tanh(nn.Dense(self.act_dim, kernel_init=default_init, name="mean")(x))
+        log_std = self.param("log_std", nn.initializers.zeros, (self.act_dim,))
+        return mean, jnp.broadcast_to(jnp.clip(log_std, IQL_LOG_STD_MIN, LOG_STD_MAX), mean.shape)
+
+
+class ValueNet(nn.Module):
+    """V_ψ(s): an MLP on s with a scalar head."""
+
+    hidden_dims: Sequence[int]
+    layer_norm: bool = False
+
+    @nn.compact
+    def __call__(self, observations: jax.Array) -> jax.Array:
+        x = MLP(self.hidden_dims, self.layer_norm)(observations)
+        return nn.Dense(1, kernel_init=default_init)(x)[..., 0]
+
+
+def gaussian_log_prob(actions: jax.Array, mean: jax.Array, log_std: jax.Array) -> jax.Array:
+    """log N(a; μ, diag σ²), summed over action dims."""
+    z = (actions - mean) * jnp.exp(-log_std)
+    return jnp.sum(-0.5 * z**2 - log_std - 0.5 * jnp.log(2.0 * jnp.pi), axis=-1)
+
+
+def tanh_normal_log_prob(actions: jax.Array, mean: jax.Array, log_std: jax.Array,
+                         eps: float = 1e-6) -> jax.Array:
+    """log π(a|s) of tanh(N(μ, σ²)) at a given action (BC's likelihood), actions clipped to ±(1 − eps).
+
+    log π(a) = Σ_j [log N(atanh a_j; μ_j, σ_j) − log(1 − a_j²)]: the clip keeps atanh finite for
+    demonstrations that sit on the action bounds.
+    """
+    a = jnp.clip(actions, -1.0 + eps, 1.0 - eps)
+    return gaussian_log_prob(jnp.arctanh(a), mean, log_std) - jnp.sum(jnp.log1p(-a**2), axis=-1)

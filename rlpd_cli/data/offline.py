@@ -161,6 +161,22 @@ class OfflineData:
         }
         return {k: v.reshape(idx.shape + v.shape[1:]) for k, v in batch.items()}
 
+    def episode_returns(self) -> np.ndarray:
+        """Sum of training rewards per episode, [num_episodes]."""
+        starts = np.r_[0, self._ends[:-1]]
+        return np.add.reduceat(self.rewards, starts) if self.size else np.zeros(0, np.float32)
+
+    def with_reward_scale(self, factor: float) -> OfflineData:
+        """The same data with training rewards multiplied by `factor` (views, nothing copied)."""
+        inner = self.reward_fn
+
+        def scaled(raw: np.ndarray) -> np.ndarray:
+            base = raw if inner is None else inner(raw)
+            return (np.asarray(base, np.float32) * np.float32(factor)).astype(np.float32)
+
+        return OfflineData(self.observations, self.actions, self.raw_rewards, self.terminals, self.episode_lengths,
+                           reward_fn=scaled, source=self.source)
+
     @classmethod
     def from_raw(cls, raw: RawEpisodes, reward_fn: Callable[[np.ndarray], np.ndarray] | None = None,
                  use_success: bool = False, source: str = "") -> OfflineData:

@@ -81,7 +81,8 @@ class ProgressView:
             state = status.get("state", "queued")
             counts[state] = counts.get(state, 0) + 1
             steps = run.spec.budget.steps
-            progress += steps if state in ENDED else min(status.get("step", 0) or 0, steps)
+            # Pre-training logs negative steps (train.py): no env-step progress yet.
+            progress += steps if state in ENDED else min(max(status.get("step", 0) or 0, 0), steps)
         ended = sum(counts.get(s, 0) for s in ENDED)
         header = Table.grid(padding=(0, 1))
         header.add_row(

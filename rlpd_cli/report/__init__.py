@@ -38,11 +38,13 @@ class ReportResult:
 
 def build_report(results_dir: Path, out: Path | None = None, formats: Sequence[str] = ("png",),
                  reference: str = "rlpd", console: Console | None = None, threshold: float = 50.0,
-                 include_diverged: bool = False, seed: int = 0) -> ReportResult:
+                 include_diverged: bool = False, seed: int = 0,
+                 labels: dict[str, str] | None = None) -> ReportResult:
     """Collect every run dir below results_dir and write summary tables and figures to out.
 
     out defaults to results_dir/report. Raises RlpdError for a missing or empty results_dir or an
     unknown format; everything else that is wrong with the input becomes a warning in the result.
+    `labels` (variant -> name in figures) wins over the variants' own `label:` recorded in run.json.
     """
     results_dir = Path(results_dir)
     formats = _check_formats(formats)
@@ -73,7 +75,8 @@ def build_report(results_dir: Path, out: Path | None = None, formats: Sequence[s
     files.append(tables.write_latex(display, result.summary["scope"], " ".join(notes), out / "summary.tex"))
     files.append(_write_tidy(result.data, out / "data.csv"))
     files += tables.write_resources(tables.resources_frame(collected.runs), out)
-    files += Plotter(scores, out, formats, ref, seed=seed).all(collected.factors)
+    names = {**collected.labels, **(labels or {})}
+    files += Plotter(scores, out, formats, ref, seed=seed, labels=names).all(collected.factors)
     result.files = files
     if console is not None:
         tables.print_report(console, result.summary, ref, files, result.warnings)
@@ -95,7 +98,8 @@ def _notes(summary: pd.DataFrame, ref: str | None, threshold: float) -> list[str
     notes = ["Final score: each run's last evaluation (normalized score, %); mean ± sample std over seeds.",
              "IQM: 25% trimmed mean with a 95% stratified-bootstrap percentile CI (2000 resamples).",
              "@25/50/100%: seed-mean score at that fraction of the task's common step budget (budget column).",
-             f"Steps to {threshold:g}: first evaluation step at which the seed-mean curve reaches {threshold:g}."]
+             f"Steps to {threshold:g}: first evaluation step at which the seed-mean curve reaches {threshold:g} "
+             "(env steps; 0 for a run that reached it in offline pre-training, logged at negative steps)."]
     if ref is not None:
         notes.append(f"P(> {ref}): probability that a run of the variant beats a run of {ref} (ties 1/2), "
                      "averaged over tasks.")

@@ -29,6 +29,7 @@ import pandas as pd
 
 from rlpd_cli.errors import RlpdError
 from rlpd_cli.results import EVAL_CSV, TRAIN_CSV, RunDir, find_run_dirs
+from rlpd_cli.specs import hashed_fields
 
 IN_PROGRESS = ("running", "queued", "interrupted")
 EXCLUDED = ("failed", "diverged")
@@ -54,6 +55,7 @@ class Collected:
     runs: pd.DataFrame                      # one row per run dir seen, with its state and whether it was used
     factors: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    labels: dict[str, str] = field(default_factory=dict)  # variant -> display name (variant `label:` in run.json)
 
 
 def domain_of(task: str, spec: dict[str, Any]) -> str:
@@ -72,7 +74,10 @@ def domain_of(task: str, spec: dict[str, Any]) -> str:
 def config_id(spec: dict[str, Any]) -> str:
     """A run id without the seed: runs sharing it are seeds of one config."""
     task = {k: v for k, v in (spec.get("task") or {}).items() if k not in ("agent", "budget")}
-    blob = json.dumps({"task": task, "agent": spec.get("agent"), "budget": spec.get("budget")},
+    # Fields added later are left out at their default, as in RunSpec.run_id: old and new seeds stay one config.
+    agent, budget = (hashed_fields(section, spec[section]) if isinstance(spec.get(section), dict)
+                     else spec.get(section) for section in ("agent", "budget"))
+    blob = json.dumps({"task": task, "agent": agent, "budget": budget},
                       sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
@@ -118,7 +123,9 @@ def collect(results_dir: Path, include_diverged: bool = False) -> Collected:
     evals = _fallback_scores(evals, warnings)
     if evals.empty:
         warnings.append("no evaluations yet in any usable run: the report has tables of counts only")
-    return Collected(evals=evals, train=train, runs=runs, factors=factors, warnings=warnings)
+    used = runs[runs["used"] & (runs["label"] != "")].sort_values("updated_at")
+    labels = dict(zip(used["variant"], used["label"], strict=True))
+    return Collected(evals=evals, train=train, runs=runs, factors=factors, warnings=warnings, labels=labels)
 
 
 def _rel(path: Path, root: Path) -> str:
@@ -150,6 +157,7 @@ def _read_meta(run: RunDir, rel: str, warnings: list[str]) -> dict[str, Any] | N
         "wall_time_s": _num(status.get("wall_time_s")), "peak_rss_mb": _num(status.get("peak_rss_mb")),
         "factors": {factor_column(str(k)): str(v) for k, v in factors.items()} if isinstance(factors, dict) else {},
         "agent": spec.get("agent") if isinstance(spec.get("agent"), dict) else {},
+        "label": str(spec["label"]) if spec.get("label") else "",
     }
 
 

@@ -108,6 +108,10 @@ def domain_curve(runs_by_task: dict[str, dict[int, Run]]) -> Curve:
 
 
 def first_step_reaching(curve: Curve, threshold: float) -> float:
-    """First step where the seed-mean curve reaches threshold (NaN if it never does)."""
+    """First env step where the seed-mean curve reaches threshold (NaN if it never does).
+
+    Offline pre-training is logged at negative steps (train.py); it costs no env steps, so a curve that
+    reaches the threshold there counts 0.
+    """
     hit = np.flatnonzero(np.nan_to_num(curve.mean, nan=-np.inf) >= threshold)
-    return float(curve.steps[hit[0]]) if hit.size else float("nan")
+    return max(float(curve.steps[hit[0]]), 0.0) if hit.size else float("nan")

@@ -55,8 +55,9 @@ def variant_styles(variants: list[str], reference: str | None) -> dict[str, Styl
 
 class Plotter:
     def __init__(self, scores: Scores, out: Path, formats: tuple[str, ...], reference: str | None,
-                 seed: int = 0):
+                 seed: int = 0, labels: dict[str, str] | None = None):
         self.s, self.out, self.formats, self.reference, self.seed = scores, out, formats, reference, seed
+        self.labels = labels or {}  # variant -> display name, e.g. iql -> "Prior SoTA (IQL)"
         self.styles = variant_styles(scores.variants, reference)
         self.files: list[Path] = []
 
@@ -79,6 +80,8 @@ class Plotter:
 
     def _legend(self, fig: Figure, labels: list[str], styles: dict[str, Style], title: str | None = None) -> None:
         handles = [Line2D([], [], color=styles[v].color, linestyle=styles[v].linestyle, lw=2) for v in labels]
+        if title == "variant":
+            labels = [self.labels.get(v, v) for v in labels]
         ncol = min(len(labels), 5 if max(map(len, labels), default=0) < 24 else 3)
         fig.legend(handles, labels, loc="outside lower center", ncol=ncol, title=title, frameon=False)
 
@@ -101,7 +104,15 @@ class Plotter:
         ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: fmt_steps(v)))
         ax.set_xlabel(STEPS_LABEL)
         ax.grid(alpha=0.3)
-        ax.set_xlim(left=0)
+        left = min(0.0, ax.dataLim.x0) if np.isfinite(ax.dataLim.x0) else 0.0
+        if left < 0:
+            # Offline pre-training (IQL + fine-tuning) is logged at steps -pretrain_steps..0: shade it, as the
+            # paper's appendix IQL figure draws it, and say so on the axis.
+            ax.axvspan(left, 0.0, color="0.88", alpha=0.6, lw=0, zorder=0)
+            ax.text(0.01, 0.98, "offline pre-training", transform=ax.transAxes, ha="left", va="top",
+                    fontsize=7, color="0.35")
+            ax.set_xlabel(f"{STEPS_LABEL} (< 0: offline gradient steps)")
+        ax.set_xlim(left=left)
 
     def _order(self, tasks) -> list[str]:
         """Tasks in the report's order (grouped by domain), unknown ones last."""

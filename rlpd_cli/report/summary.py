@@ -10,7 +10,9 @@ Definitions (also in the report's README section of benchmarks/README.md and in 
   included run of that task reached, over all variants, so variants are compared at equal steps), then
   averaged over seeds;
 * steps to threshold: first evaluation step at which the seed-mean curve reaches the threshold (50 by
-  default), NaN if never;
+  default), NaN if never; 0 if it does during offline pre-training (negative steps, IQL + fine-tuning);
+* steps count from 0 = the first online step: budget fractions are of the online budget, so pre-training
+  (steps -pretrain_steps..0) never shifts them;
 * probability of improvement over the reference variant on final scores (ties 1/2), with a CI;
 * domain and "all" rows pool the tasks' runs (IQM stratified over tasks, PoI averaged over tasks, budgets
   averaged over tasks, mean +- std over seed numbers of the per-seed task average); tasks without a

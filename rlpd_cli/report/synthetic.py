@@ -23,12 +23,12 @@ def default_score(task: int, variant: int, seed: int, frac: float) -> float:
 def write_run(root: Path, suite: str, task: str, variant: str, seed: int, steps: list[int],
               scores: list[float], state: str = "done", factors: dict[str, str] | None = None,
               q_max: list[float] | None = None, agent: specs.AgentConfig | None = None,
-              budget_steps: int | None = None) -> RunDir:
+              budget_steps: int | None = None, label: str | None = None, pretrain_steps: int = 0) -> RunDir:
     """One run dir with eval.csv rows (step, score) and, when q_max is given, train.csv rows."""
     spec = specs.RunSpec(suite=suite, task=specs.TaskEntry(name=task), variant=variant, seed=seed,
                          agent=agent or specs.AgentConfig(),
-                         budget=specs.Budget(steps=budget_steps or 300_000),
-                         factors=factors or {})
+                         budget=specs.Budget(steps=budget_steps or 300_000, pretrain_steps=pretrain_steps),
+                         factors=factors or {}, label=label)
     run = RunDir(run_dir_for(root, spec))
     run.write_spec(spec)
     log = run.eval_log()

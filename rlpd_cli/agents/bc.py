@@ -1,0 +1,141 @@
+"""Behaviour cloning: RLPD's tanh-Gaussian actor trained by maximum likelihood on the offline data.
+
+    max_φ E_{(s, a) ~ D}[log π_φ(clip(a, ±(1 − 1e-6)) | encode(s))]
+
+No critic and no env interaction except evaluation: train.py gives it batches of the offline data only and
+budget.steps counts its gradient steps. The observation goes through `encode` before the policy MLP: the
+identity for state observations today; a pixel encoder plugs in by returning a module from `encoder_for`
+(its params live under the actor's "encoder" key, so checkpoints and the update need no change).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+
+from rlpd_cli.agents.networks import TanhNormalPolicy, sample_tanh_normal, tanh_normal_log_prob
+from rlpd_cli.agents.sac import BATCH_KEYS, Batch, Params, TrainState, _as_batch
+from rlpd_cli.specs import AgentConfig
+
+
+class BCAgent(struct.PyTreeNode):
+    actor: TrainState
+    rng: jax.Array
+    step: jax.Array  # int32: number of `update` calls
+    config: AgentConfig = struct.field(pytree_node=False)
+    obs_dim: int = struct.field(pytree_node=False)
+    act_dim: int = struct.field(pytree_node=False)
+
+
+class BCPolicy(nn.Module):
+    """encode(s) → TanhNormalPolicy; `encoder` None means the observation is already a feature vector."""
+
+    act_dim: int
+    hidden_dims: tuple[int, ...]
+    encoder: nn.Module | None = None
+
+    @nn.compact
+    def __call__(self, observations: jax.Array) -> tuple[jax.Array, jax.Array]:
+        features = observations if self.encoder is None else self.encoder(observations)
+        return TanhNormalPolicy(self.act_dim, self.hidden_dims, name="policy")(features)
+
+
+def encoder_for(config: AgentConfig) -> nn.Module | None:
+    """The observation encoder of `config` (None for state observations: the only kind configs have today)."""
+    return None
+
+
+@dataclass(frozen=True)
+class Nets:
+    actor: BCPolicy
+    actor_tx: optax.GradientTransformation
+
+
+@functools.cache
+def networks(config: AgentConfig, act_dim: int) -> Nets:
+    hidden = (config.hidden_dim,) * config.num_layers
+    return Nets(actor=BCPolicy(act_dim, hidden, encoder_for(config)), actor_tx=optax.adam(config.actor_lr))
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _init(config: AgentConfig, obs_dim: int, act_dim: int, key: jax.Array) -> dict[str, Any]:
+    nets = networks(config, act_dim)
+    key, k_actor = jax.random.split(key)
+    actor = nets.actor.init(k_actor, jnp.zeros((1, obs_dim), jnp.float32))["params"]
+    return dict(actor=TrainState(actor, nets.actor_tx.init(actor)), rng=key, step=jnp.zeros((), jnp.int32))
+
+
+def create_agent(config: AgentConfig, obs_dim: int, act_dim: int, seed: int) -> BCAgent:
+    state = _init(config, obs_dim, act_dim, jax.random.PRNGKey(seed))
+    return BCAgent(**state, config=config, obs_dim=obs_dim, act_dim=act_dim)
+
+
+def bc_step(nets: Nets, actor: TrainState, batch: Batch) -> tuple[TrainState, dict[str, jax.Array]]:
+    def loss_fn(params: Params) -> tuple[jax.Array, tuple[jax.Array, jax.Array]]:
+        mean, log_std = nets.actor.apply({"params": params}, batch["observations"])
+        log_probs = tanh_normal_log_prob(batch["actions"], mean, log_std)
+        mse = jnp.mean((jnp.tanh(mean) - batch["actions"]) ** 2)
+        return -log_probs.mean(), (mse, log_std.mean())
+
+    (loss, (mse, log_std)), grads = jax.value_and_grad(loss_fn, has_aux=True)(actor.params)
+    updates, opt_state = nets.actor_tx.update(grads, actor.opt_state, actor.params)
+    actor = TrainState(optax.apply_updates(actor.params, updates), opt_state)
+    return actor, {"actor_loss": loss, "action_mse": mse, "log_std_mean": log_std}
+
+
+@functools.partial(jax.jit, donate_argnums=0)
+def update(agent: BCAgent, batch: Batch) -> tuple[BCAgent, dict[str, jax.Array]]:
+    """U maximum-likelihood steps (lax.scan over the leading axis of `batch`, shaped [utd, batch_size, ...])."""
+    nets = networks(agent.config, agent.act_dim)
+    batch = {k: jnp.asarray(batch[k], jnp.float32) for k in BATCH_KEYS if k in ("observations", "actions")}
+    u, b = agent.config.utd, agent.config.batch_size
+    for key, dim in (("observations", agent.obs_dim), ("actions", agent.act_dim)):
+        if batch[key].shape != (u, b, dim):
+            raise ValueError(f"update: batch[{key!r}] has shape {batch[key].shape}, expected {(u, b, dim)}")
+
+    def body(actor, minibatch):
+        return bc_step(nets, actor, minibatch)
+
+    actor, infos = jax.lax.scan(body, agent.actor, batch)
+    metrics = {k: v.mean().astype(jnp.float32) for k, v in infos.items()}
+    return agent.replace(actor=actor, step=agent.step + 1), metrics
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _sample(config: AgentConfig, act_dim: int, actor_params: Params, rng: jax.Array,
+            observations: jax.Array) -> tuple[jax.Array, jax.Array]:
+    rng, key = jax.random.split(rng)
+    mean, log_std = networks(config, act_dim).actor.apply({"params": actor_params}, observations)
+    return rng, sample_tanh_normal(key, mean, log_std)[0]
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _mode(config: AgentConfig, act_dim: int, actor_params: Params, observations: jax.Array) -> jax.Array:
+    mean, _ = networks(config, act_dim).actor.apply({"params": actor_params}, observations)
+    return jnp.tanh(mean)
+
+
+def sample_actions(agent: BCAgent, observations: np.ndarray) -> tuple[BCAgent, np.ndarray]:
+    obs, single = _as_batch(observations)
+    rng, actions = _sample(agent.config, agent.act_dim, agent.actor.params, agent.rng, obs)
+    actions = np.asarray(actions)
+    return agent.replace(rng=rng), (actions[0] if single else actions)
+
+
+def eval_actions(agent: BCAgent, observations: np.ndarray) -> np.ndarray:
+    """The deterministic action tanh(μ(s))."""
+    obs, single = _as_batch(observations)
+    actions = np.asarray(_mode(agent.config, agent.act_dim, agent.actor.params, obs))
+    return actions[0] if single else actions
+
+
+__all__ = ["BCAgent", "BCPolicy", "bc_step", "create_agent", "encoder_for", "eval_actions", "networks",
+           "sample_actions", "update"]

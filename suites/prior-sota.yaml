@@ -1,0 +1,23 @@
+# The paper's "prior SoTA" comparison at quickstart scale (issue 11, docs/results.md "Prior SoTA"):
+# RLPD against IQL + fine-tuning (Kostrikov et al. 2022), which pre-trains offline for budget.pretrain_steps
+# gradient steps (logged at negative steps) and then fine-tunes online with the offline data in its replay
+# buffer, and BC on the same data (its budget.steps are gradient steps). PointMaze Medium with the embedded
+# generated scripted-expert dataset (`rlpd data generate pointmaze-medium`). RLPD is the quickstart agent.
+name: prior-sota
+description: PointMaze Medium - RLPD vs IQL + fine-tuning vs BC
+seeds: 5
+budget: {steps: 6000, start_training: 1000, eval_every: 500, eval_episodes: 10, log_every: 250,
+         checkpoint_every: 2000, pretrain_steps: 20000, pretrain_eval_every: 4000}
+agent:
+  hidden_dim: 64          # the quickstart's CPU-sized widths (STACK.md)
+  num_layers: 2
+  ensemble_size: 10
+  num_min_qs: 2
+  utd: 10
+  init_temperature: 0.1
+tasks: [pointmaze-medium]
+variants:
+  rlpd: {label: RLPD}
+  # IQL's AntMaze values (IQL_DOMAIN_PRESETS["antmaze"]: sparse goal reaching), 20k offline steps first
+  iql: {algo: iql_finetune, expectile: 0.9, awr_beta: 10.0, label: "Prior SoTA (IQL + fine-tuning)"}
+  bc: {algo: bc, label: BC}
