@@ -183,7 +183,7 @@ def tasks_cmd() -> None:
 @app.command("config")
 def config_cmd() -> None:
     """Every agent field with its paper default, and the presets."""
-    from rlpd_cli.specs import ALGO_PRESETS, DOMAIN_PRESETS, agent_field_docs
+    from rlpd_cli.specs import ALGO_PRESETS, DOMAIN_PRESETS, IQL_DOMAIN_PRESETS, agent_field_docs
 
     table = Table(title="Agent fields (paper Table 1 defaults)")
     for col in ("field", "default", "meaning"):
@@ -195,7 +195,9 @@ def config_cmd() -> None:
     presets.add_column("preset")
     presets.add_column("fields", overflow="fold")
     for name, fields in {**{f"preset: {k}": v for k, v in DOMAIN_PRESETS.items()},
-                         **{f"algo: {k}": v for k, v in ALGO_PRESETS.items()}}.items():
+                         **{f"algo: {k}": v for k, v in ALGO_PRESETS.items()},
+                         **{f"algo: iql_finetune + preset: {k} (official IQL configs)": v
+                            for k, v in IQL_DOMAIN_PRESETS.items()}}.items():
         presets.add_row(name, ", ".join(f"{k}={v}" for k, v in fields.items()) or "(paper defaults)")
     console.print(presets)
 

@@ -428,6 +428,10 @@ def check_suite(suite: Suite, path: Path, root: yaml.Node | None) -> None:
                 resolve_budget(suite, entry, agent)
             except ValidationError as exc:
                 raise SuiteError(_resolve_error(exc, suite, i, variant, path, root), hint=_field_hint(exc)) from None
+            if (agent.pretrains or agent.offline_only) and entry.is_custom and not entry.dataset:
+                raise SuiteError(f"{path}{_line_of(root, ('tasks', i))}: tasks[{i}]: variant {variant!r} "
+                                 f"(algo {agent.algo}) learns from offline data, but task {entry.name!r} has no "
+                                 "dataset", hint="give `dataset:` for this task, or leave this variant out")
 
 
 def resolve_budget(suite: Suite, entry: TaskEntry, agent: AgentConfig | None = None) -> Budget:

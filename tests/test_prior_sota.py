@@ -103,3 +103,179 @@ def test_bc_likelihood_stays_finite_for_actions_on_the_bounds():
     agent, metrics = bc.update(agent, batch)
     assert np.isfinite(float(metrics["actor_loss"]))
 
+
+
+# --------------------------------------------------------------------------------------------------------
+# The run loop: pre-training at negative steps, resume in either phase (real env, real generated dataset)
+# --------------------------------------------------------------------------------------------------------
+
+LOOP_AGENT = {"hidden_dim": 16, "batch_size": 32}
+LOOP_BUDGET = Budget(steps=40, start_training=10, eval_every=20, eval_episodes=1, log_every=10,
+                     checkpoint_every=20, pretrain_steps=60, pretrain_eval_every=20)
+
+
+def loop_spec(algo: str = "iql_finetune", budget: Budget = LOOP_BUDGET, task: str = "pointmaze-umaze") -> RunSpec:
+    return RunSpec(suite="t", task=TaskEntry(name=task), variant=algo, seed=0,
+                   agent=resolve_agent([LOOP_AGENT], {"algo": algo}), budget=budget)
+
+
+def run_to_end(spec: RunSpec, path: Path, stop_at: int | None = None, monkeypatch=None) -> RunDir:
+    """train.run in this process; with stop_at, a stop request lands after the update at that logged step."""
+    run_dir = RunDir(path)
+    run_dir.write_spec(spec)
+    if stop_at is not None:
+        real = train.check_finite
+
+        def stop_then_check(metrics, step):
+            if step == stop_at:
+                train.request_stop()
+            real(metrics, step)
+
+        monkeypatch.setattr(train, "check_finite", stop_then_check)
+        with pytest.raises(KeyboardInterrupt):
+            train.run(spec, run_dir)
+        train._stop_requested.clear()
+        monkeypatch.setattr(train, "check_finite", real)
+        assert (run_dir.checkpoint_dir / "loop.json").exists()
+    train.run(spec, run_dir)
+    return run_dir
+
+
+def read_logs(run_dir: RunDir) -> tuple[pd.DataFrame, pd.DataFrame]:
+    return pd.read_csv(run_dir.path / "eval.csv"), pd.read_csv(run_dir.path / "train.csv")
+
+
+def test_pretraining_logs_negative_steps_then_continues_at_zero(tmp_path, minari_store):
+    ev, tr = read_logs(run_to_end(loop_spec(), tmp_path / "run"))
+    assert list(ev["step"]) == [-60, -40, -20, 0, 20, 40]
+    assert list(tr["step"]) == [-50, -40, -30, -20, -10, 0, 10, 20, 30, 40]  # updates from the first env step
+    assert tr["critic_loss"].notna().all() and tr["actor_loss"].notna().all()
+
+
+def test_resume_in_the_pretraining_phase_gives_the_uninterrupted_run(tmp_path, minari_store, monkeypatch):
+    budget = LOOP_BUDGET.model_copy(update={"steps": 1, "eval_every": 1})
+    ref_ev, ref_tr = read_logs(run_to_end(loop_spec(budget=budget), tmp_path / "ref"))
+    ev, tr = read_logs(run_to_end(loop_spec(budget=budget), tmp_path / "resumed", stop_at=-30,
+                                  monkeypatch=monkeypatch))
+    assert list(ev["step"]) == list(ref_ev["step"]) == [-60, -40, -20, 0, 1]
+    # Offline phase: no env state to lose, so the resumed run is the same run, bit for bit.
+    pre = tr["step"] <= 0
+    np.testing.assert_array_equal(tr.loc[pre, "critic_loss"], ref_tr.loc[ref_tr["step"] <= 0, "critic_loss"])
+    np.testing.assert_array_equal(ev["normalized_score"], ref_ev["normalized_score"])
+
+
+def test_resume_in_the_online_phase_continues_the_step_count(tmp_path, minari_store, monkeypatch):
+    run_dir = run_to_end(loop_spec(), tmp_path / "run", stop_at=25, monkeypatch=monkeypatch)
+    ev, tr = read_logs(run_dir)
+    assert list(ev["step"]) == [-60, -40, -20, 0, 20, 40]
+    assert list(tr["step"]) == [-50, -40, -30, -20, -10, 0, 10, 20, 30, 40]
+    assert run_dir.read_status()["step"] == 40 and not run_dir.checkpoint_dir.exists()
+
+
+def test_bc_reaches_the_behaviour_policy_score_on_a_generated_dataset(tmp_path, store):
+    from rlpd_cli.data.store import generate_dataset
+    from rlpd_cli.envs.registry import get_task
+
+    generate_dataset("pointmaze-umaze-expert")  # 20 noisy scripted-expert episodes, start -> goal
+    task = get_task(TaskEntry(name="pointmaze-umaze-expert"))
+    data = task.load_dataset()
+    behaviour = 100.0 * float(np.mean(data.terminals[np.cumsum(data.episode_lengths) - 1]))  # reached the goal
+    # lr 1e-3: measured 100 % at 1k and 2k gradient steps (seed 0); at 3e-4 it needs several times more.
+    budget = Budget(steps=2000, eval_every=1000, eval_episodes=5, log_every=500, checkpoint_every=10_000)
+    spec = RunSpec(suite="t", task=TaskEntry(name="pointmaze-umaze-expert"), variant="bc", seed=0,
+                   agent=resolve_agent([{"hidden_dim": 64, "actor_lr": 1e-3}], {"algo": "bc"}), budget=budget)
+    ev, tr = read_logs(run_to_end(spec, tmp_path / "bc"))
+    assert list(ev["step"]) == [0, 1000, 2000]
+    assert behaviour >= 90.0
+    assert ev["normalized_score"].iloc[-1] >= behaviour - 20.0, (ev, behaviour)
+    assert tr["actor_loss"].iloc[-1] < tr["actor_loss"].iloc[0]
+
+
+# --------------------------------------------------------------------------------------------------------
+# Specs: run-id stability, pretrain_steps only where it means something, clear errors
+# --------------------------------------------------------------------------------------------------------
+
+def test_run_ids_of_existing_configs_are_unchanged():
+    """Ids computed on main before issue 11 added AgentConfig/Budget fields (finished runs must not rerun)."""
+    plain = RunSpec(suite="x", task=TaskEntry(name="pointmaze-medium"), variant="rlpd", seed=3,
+                    agent=AgentConfig(), budget=Budget())
+    assert plain.run_id == "a8643fbbd21b"
+    sacfd = RunSpec(suite="q", task=TaskEntry(name="pointmaze-medium", reward_scale=2.0), variant="sacfd", seed=0,
+                    agent=AgentConfig(algo="sacfd", buffer="initialize", ensemble_size=2, num_min_qs=2,
+                                      critic_layer_norm=False, utd=1, hidden_dim=64),
+                    budget=Budget(steps=6000, start_training=1000, eval_every=500, eval_episodes=10,
+                                  log_every=250, checkpoint_every=2000))
+    assert sacfd.run_id == "d2cf2173b7f4"
+    assert RunSpec(**{**plain.model_dump(), "budget": Budget(pretrain_steps=5)}).run_id != plain.run_id
+    assert RunSpec(**{**plain.model_dump(), "agent": AgentConfig(expectile=0.9)}).run_id != plain.run_id
+
+
+SUITE = """name: s
+seeds: 1
+budget: {steps: 100, pretrain_steps: 50}
+agent: {hidden_dim: 16}
+tasks: [pointmaze-umaze]
+variants:
+  rlpd: {}
+  iql: {algo: iql_finetune, preset: antmaze, label: Prior SoTA}
+  bc: {algo: bc}
+"""
+
+
+def test_pretrain_steps_apply_to_iql_only_and_labels_are_not_agent_fields(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text(SUITE)
+    runs = {r.spec.variant: r.spec for r in plan_suite(load_suite(path), tmp_path / "out")}
+    assert runs["iql"].budget.pretrain_steps == 50 and runs["iql"].label == "Prior SoTA"
+    assert runs["rlpd"].budget.pretrain_steps == 0 and runs["bc"].budget.pretrain_steps == 0
+    # IQL's AntMaze values (official antmaze_finetune_config.py) come with preset: antmaze
+    assert (runs["iql"].agent.expectile, runs["iql"].agent.awr_beta) == (0.9, 10.0)
+    assert runs["iql"].agent.ensemble_size == runs["iql"].agent.num_min_qs == 2
+    # rlpd ignores pretrain_steps, so adding it to a suite does not rerun its finished runs
+    path.write_text(SUITE.replace(", pretrain_steps: 50", ""))
+    again = {r.spec.variant: r.spec for r in plan_suite(load_suite(path), tmp_path / "out")}
+    assert again["rlpd"].run_id == runs["rlpd"].run_id and again["iql"].run_id != runs["iql"].run_id
+
+
+def test_iql_with_symmetric_sampling_is_an_error_at_the_variant_line(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text(SUITE.replace("bc: {algo: bc}", "bad: {algo: iql_finetune, buffer: symmetric}"))
+    with pytest.raises(SuiteError) as err:
+        load_suite(path)
+    assert f"{path}:9" in str(err.value) and "buffer must be 'initialize'" in str(err.value)
+
+
+# --------------------------------------------------------------------------------------------------------
+# The report with negative steps
+# --------------------------------------------------------------------------------------------------------
+
+def test_report_draws_pretraining_and_counts_budgets_from_zero(tmp_path):
+    steps = [-2000, -1000, 0, 1000, 2000, 3000, 4000]
+    for seed in range(3):
+        write_run(tmp_path, "s", "pointmaze-medium", "iql", seed, steps, [0, 60, 70, 70, 72, 75, 80],
+                  agent=resolve_agent([], {"algo": "iql_finetune"}), budget_steps=4000, pretrain_steps=2000,
+                  label="Prior SoTA (IQL)")
+        write_run(tmp_path, "s", "pointmaze-medium", "rlpd", seed, steps[2:], [0, 10, 40, 90, 100],
+                  budget_steps=4000)
+    result = build_report(tmp_path, formats=("svg",), labels={"rlpd": "RLPD"})
+    row = result.summary.set_index(["scope", "variant"]).loc[("task", "iql")]
+    assert row["budget_step"] == 4000  # the online budget, not 6000 steps from -2000
+    assert row["score_at_25"] == pytest.approx(70.0) and row["score_at_100"] == pytest.approx(80.0)
+    assert row["steps_to_50"] == 0.0  # reached offline: no env steps needed
+    rlpd = result.summary.set_index(["scope", "variant"]).loc[("task", "rlpd")]
+    assert rlpd["steps_to_50"] == pytest.approx(3000.0)
+    svg = (result.out / "curves_tasks.svg").read_text()
+    assert "offline pre-training" in svg and "Prior SoTA (IQL)" in svg and "RLPD" in svg
+    assert set(result.data.loc[result.data["variant"] == "iql", "step"]) == set(steps)
+    curve = task_curve([(np.array(steps, float), np.array([0, 60, 70, 70, 72, 75, 80], float))])
+    assert first_step_reaching(curve, 65.0) == 0.0 and first_step_reaching(curve, 79.0) == 4000.0
+    labels = {json.loads(p.read_text())["variant"]: json.loads(p.read_text())["label"] for p in tmp_path.rglob("run.json")}
+    assert labels == {"iql": "Prior SoTA (IQL)", "rlpd": None}
+
+
+def test_iql_on_a_task_without_dataset_is_an_error_at_the_task_line(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text(SUITE.replace("tasks: [pointmaze-umaze]", "tasks:\n  - {name: mine, env: Pendulum-v1}"))
+    with pytest.raises(SuiteError) as err:
+        load_suite(path)
+    assert f"{path}:6" in str(err.value) and "algo iql_finetune" in str(err.value) and "no dataset" in str(err.value)

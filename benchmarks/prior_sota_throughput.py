@@ -1,0 +1,100 @@
+"""Update speed of the prior-SoTA learners (IQL + fine-tuning, BC) next to RLPD's, measured in one process.
+
+    python benchmarks/prior_sota_throughput.py                        # quickstart widths (2 x 64)
+    python benchmarks/prior_sota_throughput.py --hidden-dim 256 --json  # the paper's widths; last line JSON
+
+One `rlpd_cli.agents.update` call each: RLPD = UTD critic steps + actor + temperature (E critics with
+LayerNorm); IQL = one V, actor (AWR) and twin-Q step; BC = one likelihood step. Every learner is timed in
+interleaved rounds (RLPD, IQL, BC, RLPD, ...) so that load from other processes hits them alike, and the
+table gives the median seconds per call, gradient steps per second and the ratio to RLPD per env step.
+Recompiles are counted from each jitted update's cache size (must be 0 after the first call).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from rlpd_cli import agents  # noqa: E402
+from rlpd_cli.specs import resolve_agent  # noqa: E402
+
+OBS, ACT = 8, 2  # PointMaze: observation 4 + achieved goal 2 + desired goal 2; 2 actions
+
+
+def configs(hidden_dim: int, utd: int) -> dict[str, object]:
+    base = {"hidden_dim": hidden_dim, "num_layers": 2, "ensemble_size": 10, "num_min_qs": 2, "utd": utd}
+    return {"rlpd": resolve_agent([base]), "iql_finetune": resolve_agent([base], {"algo": "iql_finetune"}),
+            "bc": resolve_agent([base], {"algo": "bc"})}
+
+
+def batch_for(config, seed: int) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    u, b = config.utd, config.batch_size
+    return {"observations": rng.normal(size=(u, b, OBS)).astype(np.float32),
+            "actions": rng.uniform(-1, 1, size=(u, b, ACT)).astype(np.float32),
+            "rewards": rng.normal(size=(u, b)).astype(np.float32),
+            "masks": np.ones((u, b), np.float32),
+            "next_observations": rng.normal(size=(u, b, OBS)).astype(np.float32)}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--hidden-dim", type=int, default=64)
+    parser.add_argument("--utd", type=int, default=10, help="RLPD's critic steps per env step (quickstart: 10)")
+    parser.add_argument("--calls", type=int, default=20, help="timed calls per learner per round")
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    args = parser.parse_args(argv)
+
+    learners, batches, times, compiles = {}, {}, {}, {}
+    for name, config in configs(args.hidden_dim, args.utd).items():
+        agent = agents.create_agent(config, OBS, ACT, seed=0)
+        batches[name] = batch_for(config, 0)
+        start = time.perf_counter()
+        agent, metrics = agents.update(agent, batches[name])
+        float(next(iter(metrics.values())))
+        compiles[name] = {"first_call_s": time.perf_counter() - start,
+                          "cache_after_first": agents.family(config).update._cache_size()}
+        learners[name], times[name] = agent, []
+    load_before = os.getloadavg()[0]
+    for _ in range(args.rounds):
+        for name in learners:
+            agent = learners[name]
+            start = time.perf_counter()
+            for _ in range(args.calls):
+                agent, metrics = agents.update(agent, batches[name])
+            float(next(iter(metrics.values())))  # block on the last call
+            times[name].append((time.perf_counter() - start) / args.calls)
+            learners[name] = agent
+    result = {"hidden_dim": args.hidden_dim, "rlpd_utd": args.utd, "load_before": load_before,
+              "load_after": os.getloadavg()[0], "learners": {}}
+    rlpd_s = statistics.median(times["rlpd"])
+    for name, ts in times.items():
+        config = learners[name].config
+        med = statistics.median(ts)
+        recompiles = agents.family(config).update._cache_size() - compiles[name]["cache_after_first"]
+        result["learners"][name] = {"s_per_call": med, "grad_steps_per_s": config.utd / med,
+                                    "ratio_to_rlpd": med / rlpd_s, "recompiles": recompiles,
+                                    "first_call_s": compiles[name]["first_call_s"]}
+    print(f"hidden {args.hidden_dim}, RLPD UTD {args.utd}, batch 256; load {load_before:.1f} -> "
+          f"{result['load_after']:.1f}")
+    print(f"{'learner':<14}{'s / update call':>16}{'grad steps/s':>14}{'vs RLPD':>9}{'recompiles':>12}")
+    for name, r in result["learners"].items():
+        print(f"{name:<14}{r['s_per_call']:>16.5f}{r['grad_steps_per_s']:>14.0f}{r['ratio_to_rlpd']:>9.3f}"
+              f"{r['recompiles']:>12d}")
+    if args.json:
+        print(json.dumps(result))
+    return result
+
+
+if __name__ == "__main__":
+    main()
