@@ -48,7 +48,8 @@ class Checkpoint:
         save_agent(agent, tmp / "agent.msgpack")
         buffer.save(tmp / "buffer.npz")
         (tmp / "loop.json").write_text(json.dumps({
-            "step": state.step, "episodes": state.episodes, "wall_time_s": state.wall_time_s,
+            "step": state.step, "episodes": state.episodes, "pretrain_step": state.pretrain_step,
+            "wall_time_s": state.wall_time_s,
             "last_score": state.last_score, "rng": rng.bit_generator.state}))
         # newest -> previous (dropping the one before), then the new one becomes the newest.
         if (self.path / "loop.json").exists():
@@ -70,7 +71,8 @@ class Checkpoint:
         rng = np.random.default_rng()
         rng.bit_generator.state = meta["rng"]
         state = LoopState(step=int(meta["step"]), episodes=int(meta["episodes"]),
-                          wall_time_s=float(meta["wall_time_s"]), last_score=meta.get("last_score"))
+                          wall_time_s=float(meta["wall_time_s"]), last_score=meta.get("last_score"),
+                          pretrain_step=int(meta.get("pretrain_step", 0)))
         return agent, buffer, rng, state
 
     def load_latest(self, agent: Any, buffer: Any, warn: Callable[[str], None] = print

@@ -277,13 +277,15 @@ def tasks_cmd(fmt: FormatOpt = "table") -> None:
 @app.command("config")
 def config_cmd(fmt: FormatOpt = "table") -> None:
     """Every agent field with its paper default, and the presets (json: both; csv: the fields)."""
-    from rlpd_cli.specs import ALGO_PRESETS, DOMAIN_PRESETS, AgentConfig
+    from rlpd_cli.specs import ALGO_PRESETS, DOMAIN_PRESETS, IQL_DOMAIN_PRESETS, AgentConfig
 
     fields = [{"field": name, "default": f.default, "meaning": f.description or ""}
               for name, f in AgentConfig.model_fields.items()]
     presets = [{"preset": f"{kind}: {name}", "fields": values}
                for kind, table in (("preset", DOMAIN_PRESETS), ("algo", ALGO_PRESETS))
                for name, values in table.items()]
+    presets += [{"preset": f"algo: iql_finetune + preset: {name} (official IQL configs)", "fields": values}
+                for name, values in IQL_DOMAIN_PRESETS.items()]
     fmt = check_format(fmt)
     if fmt == "json":
         console.file.write(to_json({"fields": fields, "presets": presets}) + "\n")
@@ -310,13 +312,26 @@ def report(
     reference: Annotated[str, typer.Option("--reference", help="Variant for probability of improvement.")] = "rlpd",
     fmt: Annotated[str, typer.Option("--format", help="Terminal summary: table, or csv / json (the rows of "
                                      "summary.csv on stdout; warnings go to stderr).")] = "table",
+    label: Annotated[list[str] | None, typer.Option("--label", help=(
+        "VARIANT=NAME: the variant's name in figures, e.g. --label iql='Prior SoTA (IQL)'; wins over the "
+        "variant's `label:` in the suite. Repeatable."))] = None,
 ) -> None:
-    """Tables, learning curves, aggregate statistics, ablation plots and a one-file index.html from run dirs."""
+    """Tables, learning curves, aggregate statistics, ablation plots and a one-file index.html from run dirs.
+
+    curves_domains.png is the paper's main figure per domain (every variant of the results, e.g. RLPD,
+    SACfD, the prior SoTA and Online); offline pre-training (IQL) is drawn shaded at negative steps.
+    """
     from rlpd_cli.report import build_report
 
+    names = {}
+    for item in label or []:
+        variant, sep, name = item.partition("=")
+        if not sep or not variant.strip() or not name.strip():
+            raise RlpdError(f"--label {item!r}: expected VARIANT=NAME, e.g. --label iql='Prior SoTA (IQL)'")
+        names[variant.strip()] = name.strip()
     fmt = check_format(fmt)
     result = build_report(results_dir, out=out, formats=tuple(_csv(formats) or ["png"]), reference=reference,
-                          console=console if fmt == "table" else None)
+                          console=console if fmt == "table" else None, labels=names)
     if fmt != "table":
         for w in result.warnings:
             err_console.print(f"[yellow]warning:[/] {escape(w)}", highlight=False)
