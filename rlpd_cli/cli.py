@@ -264,16 +264,86 @@ def data_import(path: Annotated[Path, typer.Argument(help="A Minari dataset dire
 
 @data_app.command("generate")
 def data_generate(
-    name: Annotated[str, typer.Argument(help="Embedded dataset or task name, e.g. pointmaze-umaze.")],
+    name: Annotated[str, typer.Argument(help="Embedded dataset or task name, e.g. pointmaze-umaze, "
+                                             "hopper-medium-gen; with --policies, the body you trained.")],
     force: Annotated[bool, typer.Option("--force", help="Regenerate even if it exists.")] = False,
+    policies: Annotated[Path | None, typer.Option("--policies", help=(
+        "Behaviour policies written by `rlpd data train-behaviour` (its --policies dir): roll out NAME's "
+        "--level from there (your own env).") )] = None,
+    level: Annotated[str, typer.Option("--level", help="With --policies: random | medium | medium-replay | "
+                                                       "expert | medium-expert.")] = "medium",
+    size: Annotated[int, typer.Option("--size", min=1, help="With --policies: transitions per rolled-out "
+                                                           "level.")] = 100_000,
+    seed: Annotated[int, typer.Option("--seed", help="With --policies: rollout seed (same seed, same data).")] = 0,
 ) -> None:
-    """Build an embedded dataset (scripted expert, written with minari's own API). No download."""
+    """Build an embedded dataset (written with minari's own API). No download.
+
+    PointMaze: a scripted expert. `<body>-<level>-gen`: D4RL-style rollouts of the shipped SAC behaviour
+    policies. With --policies: the same generator on your own env's policies, as rlpd/NAME/LEVEL-v0.
+    """
     from rlpd_cli.data.store import generate_dataset
     from rlpd_cli.runner import progress_callback
 
     with progress_callback(console, f"generating {name}") as cb:
-        dataset_id = generate_dataset(name, progress=cb, force=force)
-    console.print(f"[green]generated[/] {dataset_id}")
+        if policies is not None:
+            from rlpd_cli.data.behaviour import generate_from_policies
+
+            dataset_id = generate_from_policies(name, policies, level, size, seed, progress=cb, force=force)
+        else:
+            dataset_id = generate_dataset(name, progress=cb, force=force)
+    from rlpd_cli.data.behaviour import dataset_summary
+
+    console.print(f"[green]generated[/] {dataset_id}  {dataset_summary(dataset_id)}")
+
+
+@data_app.command("train-behaviour")
+def data_train_behaviour(
+    body: Annotated[str, typer.Argument(help="hopper | halfcheetah | walker2d, or a name for your own env "
+                                             "(with --env).")],
+    env: Annotated[str | None, typer.Option("--env", help="Gymnasium env id for your own body.")] = None,
+    steps: Annotated[int | None, typer.Option("--steps", min=1, help="Env steps of SAC (default 200000).")] = None,
+    work_dir: Annotated[Path | None, typer.Option("--work-dir", help=(
+        "Training state (resumable): default ~/.rlpd/behaviour/BODY.") )] = None,
+    policies: Annotated[Path | None, typer.Option("--policies", help=(
+        "Where the chosen medium/expert policies, the medium-replay buffer and BODY.json go: default "
+        "WORK_DIR/policies. rlpd_cli/data/policies is where the shipped ones live.") )] = None,
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    eval_every: Annotated[int, typer.Option("--eval-every", min=1, help="Env steps between evaluations "
+                                                                       "(and checkpoints).")] = 5_000,
+    start_training: Annotated[int, typer.Option("--start-training", min=0, help="Uniform random steps before "
+                                                                              "SAC's first update.")] = 5_000,
+) -> None:
+    """Train a behaviour policy with plain SAC, then pick medium (a third of expert) and expert.
+
+    Resumable: run the same command again after a stop (Ctrl-C checkpoints). Prints one line per evaluation.
+    """
+    import time
+
+    from rlpd_cli.data.behaviour import finalize_behaviour, train_behaviour
+
+    work_dir = work_dir or Path.home() / ".rlpd" / "behaviour" / body
+    policies = policies or work_dir / "policies"
+    started = time.perf_counter()
+
+    def show(row: dict) -> None:
+        rate = ""
+        if row["wall_time_s"] > 0 and row["step"] > 0:
+            rate = f"  {row['step'] / row['wall_time_s']:.0f} steps/s"
+            eta = (row["total_steps"] - row["step"]) * row["wall_time_s"] / row["step"]
+            rate += f", eta {eta / 60:.0f} min"
+        console.print(f"step {row['step']:>8}/{row['total_steps']}  return {row['return_mean']:8.1f} "
+                      f"± {row['return_std']:6.1f}  {row['wall_time_s'] / 60:6.1f} min{rate}", highlight=False)
+
+    console.print(f"training {body} in {work_dir} (resumes if stopped; Ctrl-C checkpoints)")
+    train_behaviour(body, work_dir, steps=steps, env_id=env, seed=seed, eval_every=eval_every,
+                    start_training=start_training, progress=show)
+    record = finalize_behaviour(work_dir, policies, log=lambda m: console.print(m, highlight=False))
+    console.print(
+        f"[green]done[/] {body}: {record['trained_steps']} steps in {record['train_wall_time_s'] / 60:.0f} min "
+        f"({record['cpu']}); expert return {record['expert_return']:.1f} (step {record['expert_step']}), "
+        f"medium {record['medium_return']:.1f} (step {record['medium_step']}), random "
+        f"{record['random_return']:.1f}; wrote {policies} ({time.perf_counter() - started:.0f} s this call)",
+        highlight=False)
 
 
 def main() -> None:

@@ -1,5 +1,8 @@
 """Embedded datasets: a scripted PointMaze expert written out as real Minari datasets.
 
+(The locomotion datasets `rlpd/<body>/<level>-v0`, rolled out from shipped SAC behaviour policies, are
+defined in behaviour.py and listed in `EMBEDDED` too: every embedded dataset has a `write` method.)
+
 The quickstart needs offline data without a download, so we generate it. The expert runs a BFS over the
 maze cells (`env.unwrapped.maze.maze_map`) toward the goal cell and PD-controls the ball to the centre of
 the next cell on the shortest path (the goal itself once in the goal cell): a = Kp (w - x) - Kd v + noise,
@@ -22,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rlpd_cli.data.behaviour import LocomotionDataset, generated_datasets
 from rlpd_cli.envs.mazes import POINTMAZE_EVAL_MAPS, G, R
 
 # Far-apart fixed evaluation pairs (random pairs give an untrained policy 0-0.3 success: STACK.md).
@@ -50,8 +54,11 @@ class EmbeddedDataset:
         """The registered task that trains on it (pointmaze-umaze-diverse -> pointmaze-umaze)."""
         return self.name.removesuffix("-diverse")
 
+    def write(self, dataset_id: str | None = None, progress: Callable[[int, int], None] | None = None) -> str:
+        return write_embedded(self, dataset_id, progress)
 
-EMBEDDED: dict[str, EmbeddedDataset] = {d.dataset_id: d for d in (
+
+EMBEDDED: dict[str, EmbeddedDataset | LocomotionDataset] = {d.dataset_id: d for d in (
     # Sizes keep first-use generation to seconds on one core (~20k env steps/s).
     EmbeddedDataset("rlpd/pointmaze-umaze-diverse-v0", "umaze", "diverse", 50_000),
     EmbeddedDataset("rlpd/pointmaze-medium-diverse-v0", "medium", "diverse", 150_000),
@@ -61,7 +68,11 @@ EMBEDDED: dict[str, EmbeddedDataset] = {d.dataset_id: d for d in (
 )}
 
 
-def find_embedded(name: str) -> EmbeddedDataset | None:
+# The D4RL-style locomotion datasets rolled out from the shipped SAC behaviour policies (behaviour.py).
+EMBEDDED.update(generated_datasets())
+
+
+def find_embedded(name: str) -> EmbeddedDataset | LocomotionDataset | None:
     """By dataset id ('rlpd/pointmaze-umaze-diverse-v0'), short name ('pointmaze-umaze-diverse') or the
     name of the task that uses it ('pointmaze-umaze')."""
     if name in EMBEDDED:

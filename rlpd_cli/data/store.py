@@ -6,7 +6,8 @@ A dataset reference (what a task or a suite's `dataset:` names) is one of:
 - `d4rl/<name>`, a D4RL HDF5 file `<name>.hdf5` searched in `$D4RL_DATASET_DIR`, then
   `<minari root>/d4rl/` (where `rlpd data import FILE.hdf5` puts it), then `~/.d4rl/datasets`;
 - a path to a Minari dataset directory or to a D4RL-layout `.hdf5` file.
-The embedded datasets (`rlpd/pointmaze-*`) are Minari datasets that `generate_dataset` writes with minari's
+The embedded datasets (`rlpd/pointmaze-*`, and `rlpd/<body>/<level>-v0` rolled out from the shipped
+behaviour policies) are Minari datasets that `generate_dataset` writes with minari's
 own API on first use; nothing else is ever fetched implicitly.
 """
 
@@ -20,7 +21,7 @@ import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from rlpd_cli.data.generate import EMBEDDED, find_embedded, write_embedded
+from rlpd_cli.data.generate import EMBEDDED, find_embedded
 from rlpd_cli.data.offline import RawEpisodes, cached_episodes, concat_episodes
 from rlpd_cli.data.sources import minari_data_path, read_d4rl_hdf5, read_minari
 from rlpd_cli.errors import DatasetError
@@ -282,6 +283,11 @@ def generate_dataset(name: str, progress: Callable[[int, int], None] | None = No
     if spec is None:
         names = ", ".join(d.name for d in EMBEDDED.values())
         raise DatasetError(f"no embedded dataset named {name!r}", hint=f"embedded datasets: {names}")
+    return generate_spec(spec, progress, force)
+
+
+def generate_spec(spec, progress: Callable[[int, int], None] | None = None, force: bool = False) -> str:
+    """Write a dataset spec (anything with dataset_id, name and write(progress=...)) into the store, once."""
     target = datasets_root() / spec.dataset_id
     # Workers starting together must not generate the same dataset twice (or read a half-written one).
     lock_dir = datasets_root() / ".rlpd-locks"
@@ -303,7 +309,7 @@ def _generate_locked(spec, target: Path, progress, force: bool) -> str:
     root_env = os.environ.get("MINARI_DATASETS_PATH")
     os.environ["MINARI_DATASETS_PATH"] = str(datasets_root())
     try:
-        write_embedded(spec, progress=progress)
+        spec.write(progress=progress)
     except Exception as exc:
         shutil.rmtree(target, ignore_errors=True)
         raise DatasetError(f"generating {spec.dataset_id} failed: {type(exc).__name__}: {exc}") from exc

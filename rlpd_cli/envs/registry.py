@@ -25,6 +25,12 @@ Locomotion: envs HalfCheetah/Hopper/Walker2d-v5 (same observation layout as the 
   D4RL: `random` maps to Minari `simple` (a weak policy, not uniform-random actions), `medium-expert` to
   Minari medium + expert concatenated; `medium-replay` has no Minari counterpart and needs the D4RL file.
   Score = D4RL normalized return x 100.
+Generated locomotion (`<body>-<level>-gen`, body hopper / halfcheetah; rlpd_cli/data/behaviour.py): the D4RL
+  recipe redone here with our own SAC on the v5 bodies (random, medium, medium-replay, expert,
+  medium-expert), rolled out on first use from the behaviour policies shipped in rlpd_cli/data/policies/.
+  Score = 100 (R - random) / (expert - random) with the generated random and expert policies' returns (so
+  it means what D4RL's normalized score means, against OUR expert, not D4RL's). `hopper-expert-narrow-gen`:
+  15 expert episodes only, the narrow-data regime of the paper's Fig. 7 (see behaviour.py).
 PointMaze (embedded, generated, never downloaded; rlpd_cli/data/generate.py): `PointMaze_*-v3` with
   continuing_task=False (terminates at the goal), fixed far-apart evaluation start/goal, horizons 300 / 600 /
   800 (gymnasium-robotics' own). Score = % of evaluation episodes reaching the goal. Training reward r - 1.
@@ -82,13 +88,20 @@ _POINTMAZE_ENV = {"umaze": "PointMaze_UMaze-v3", "medium": "PointMaze_Medium-v3"
 _POINTMAZE_HORIZON = {"umaze": 300, "medium": 600, "large": 800}
 
 
+def _generated_tasks() -> dict[str, tuple[str, str]]:
+    """task -> (body, generated dataset id): D4RL-style data made here from the shipped SAC policies."""
+    from rlpd_cli.data.behaviour import generated_datasets
+
+    return {d.task: (d.body, d.dataset_id) for d in generated_datasets().values()}
+
+
 def _locomotion_names() -> list[str]:
     return [f"{env}-{ds}" for env in LOCOMOTION_ENVS for ds in LOCOMOTION_DATASETS]
 
 
 def task_names() -> list[str]:
     """Every registered task name (cheap: no heavy imports)."""
-    return [*ANTMAZE_TASKS, *ADROIT_TASKS, *_locomotion_names(), *POINTMAZE_TASKS]
+    return [*ANTMAZE_TASKS, *ADROIT_TASKS, *_locomotion_names(), *_generated_tasks(), *POINTMAZE_TASKS]
 
 
 def _registered(name: str) -> Task:
@@ -112,6 +125,19 @@ def _registered(name: str) -> Task:
             dataset_options=((f"D4RL/{t}/human-v2", f"D4RL/{t}/cloned-v2"), (f"D4RL/{t}/human-v2",)),
             score="binary", d4rl_ref=(lo, hi), reward_bias=-1.0, success_reward=True,
             notes="human + cloned (BC rollouts) demos; reward success - 1")
+    generated = _generated_tasks()
+    if name in generated:
+        from rlpd_cli.data.behaviour import BODIES, POLICY_DIR, read_record
+
+        body, dataset_id = generated[name]
+        record = read_record(POLICY_DIR, body)
+        narrow = name.endswith("-expert-narrow-gen")
+        return Task(
+            name=name, domain="locomotion", preset="locomotion", env_id=BODIES[body].env_id, horizon=1000,
+            dataset_options=((dataset_id,),), score="return", ref_min_score=record["ref_min_score"],
+            ref_max_score=record["ref_max_score"], embedded=True,
+            notes=("narrow: 15 expert episodes; " if narrow else "") +
+                  "generated from the shipped SAC policies; score normalized by their returns")
     env, _, ds = name.partition("-")
     if env in LOCOMOTION_ENVS and ds in LOCOMOTION_DATASETS:
         env_id, lo, hi = LOCOMOTION_ENVS[env]

@@ -1,0 +1,743 @@
+"""D4RL-style locomotion data made here: train a behaviour policy with our own SAC, then roll it out.
+
+D4RL's recipe (Fu et al. 2020), redone on gymnasium MuJoCo v5 bodies:
+
+- random: uniform random actions;
+- medium: rollouts of a policy stopped at about one third of the expert's return;
+- medium-replay: the replay buffer of that policy's training run, from the first step to the medium point
+  (uniform warm-up steps included, as D4RL's SAC replay);
+- expert: rollouts of the best policy the training run reached;
+- medium-expert: medium and expert concatenated.
+
+Rollouts are stochastic (a ~ π(·|s), as D4RL's), one env per episode stream: episode k resets with seed
+`seed * 1_000_003 + k` and draws its action noise from `default_rng([seed, k])`, so a dataset depends only on
+(body, level, size, seed), not on how many envs run side by side.
+
+Training (`train_behaviour`) is plain SAC from `rlpd_cli.agents` (the `sac` algo preset: 2 critics of
+2 x 256, clipped double Q, UTD 1, no LayerNorm, entropy in the backup) with the target entropy -dim(A) of
+Haarnoja et al. It writes into a work directory:
+    checkpoint/     agent + replay + loop state (resume: run the same command again)
+    snapshots/      the actor after every evaluation, `actor-<step>.msgpack`
+    evals.jsonl     one line per evaluation: step, mean/std of the stochastic return, wall time
+    transitions.npz the training stream (obs, action, reward, terminated, truncated, next_obs)
+`finalize_behaviour` then picks expert (the best evaluation) and medium (the evaluation nearest a third of
+it, before the expert), re-evaluates them and the uniform policy on more episodes, and writes the shipped
+files `policies/<body>-{medium,expert}.msgpack`, `<body>-medium-replay.npz` and `<body>.json` (the record:
+reference scores, cost, chosen steps). Generating a dataset then only reads these files.
+
+Import-light: jax, gymnasium and minari are imported inside functions.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rlpd_cli.errors import DatasetError
+
+POLICY_DIR = Path(__file__).with_name("policies")
+LEVELS = ("random", "medium", "medium-replay", "expert", "medium-expert")
+HORIZON = 1000  # gymnasium's time limit for these bodies (and D4RL's)
+
+
+@dataclass(frozen=True)
+class Body:
+    """A MuJoCo body we train a behaviour policy for."""
+
+    name: str
+    env_id: str
+    train_steps: int  # the documented budget of `rlpd data train-behaviour`
+    d4rl_expert: float  # D4RL's expert reference return, quoted next to ours
+    d4rl_random: float
+
+
+BODIES: dict[str, Body] = {b.name: b for b in (
+    Body("hopper", "Hopper-v5", 200_000, 3234.3, -20.272305),
+    Body("halfcheetah", "HalfCheetah-v5", 200_000, 12135.0, -280.178953),
+    Body("walker2d", "Walker2d-v5", 200_000, 4592.3, 1.629008),
+)}
+
+
+def resolve_body(name: str, env_id: str | None = None) -> Body:
+    """A known body, or your own: any name with a gymnasium env id."""
+    if env_id is not None:
+        known = BODIES.get(name)
+        return Body(name, env_id, known.train_steps if known else 200_000, float("nan"), float("nan"))
+    if name not in BODIES:
+        raise DatasetError(f"no behaviour body named {name!r}",
+                           hint=f"bodies: {', '.join(BODIES)}; for your own env give --env ENV_ID")
+    return BODIES[name]
+
+
+def check_spaces(env, env_id: str) -> None:
+    """The generator writes the env's own observations: they must be a flat Box."""
+    import gymnasium as gym
+
+    inner = env.unwrapped.observation_space
+    if not isinstance(inner, gym.spaces.Box) or len(inner.shape) != 1:
+        raise DatasetError(f"{env_id}: observation space {inner} is not a flat Box",
+                           hint="the behaviour-data generator handles envs with flat Box observations")
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The behaviour learner
+# ---------------------------------------------------------------------------------------------------------
+
+def behaviour_config(act_dim: int):
+    """Plain SAC (the `sac` algo preset) with the target entropy -dim(A)."""
+    from rlpd_cli.specs import resolve_agent
+
+    return resolve_agent([{"algo": "sac", "target_entropy": -float(act_dim)}])
+
+
+def make_env(env_id: str):
+    from rlpd_cli.envs.wrappers import make_quiet, standard_env
+
+    return standard_env(make_quiet(env_id, max_episode_steps=HORIZON))
+
+
+class Transitions:
+    """The training stream, preallocated: what medium-replay is cut from."""
+
+    KEYS = ("observations", "actions", "rewards", "terminations", "truncations", "next_observations")
+
+    def __init__(self, obs_dim: int, act_dim: int, capacity: int):
+        self.size = 0
+        self.observations = np.zeros((capacity, obs_dim), np.float32)
+        self.actions = np.zeros((capacity, act_dim), np.float32)
+        self.rewards = np.zeros(capacity, np.float32)
+        self.terminations = np.zeros(capacity, bool)
+        self.truncations = np.zeros(capacity, bool)
+        self.next_observations = np.zeros((capacity, obs_dim), np.float32)
+
+    def add(self, obs, action, reward, terminated, truncated, next_obs) -> None:
+        i = self.size
+        self.observations[i], self.actions[i], self.rewards[i] = obs, action, reward
+        self.terminations[i], self.truncations[i], self.next_observations[i] = terminated, truncated, next_obs
+        self.size += 1
+
+    def save(self, path: Path) -> None:
+        np.savez(path, **{k: getattr(self, k)[: self.size] for k in self.KEYS})
+
+    def load(self, path: Path) -> None:
+        with np.load(path) as f:
+            n = len(f["rewards"])
+            for k in self.KEYS:
+                getattr(self, k)[:n] = f[k]
+        self.size = n
+
+
+class NumpyActor:
+    """The tanh-Gaussian actor (networks.TanhNormalPolicy) evaluated in numpy: one observation costs
+    microseconds instead of a JAX dispatch, which is most of acting's cost on a loaded CPU.
+
+    `__call__(obs [n, d], eps [n, a])` -> tanh(μ(s) + σ(s)·eps), a sample of π(·|s) with the caller's noise
+    (eps standard normal), or the mode tanh(μ(s)) with eps = 0.
+    """
+
+    def __init__(self, params: Any):
+        mlp = params["MLP_0"]
+        self.layers = [(np.asarray(mlp[f"Dense_{i}"]["kernel"], np.float32), np.asarray(mlp[f"Dense_{i}"]["bias"],
+                                                                                         np.float32))
+                       for i in range(len(mlp))]
+        self.mean = (np.asarray(params["mean"]["kernel"], np.float32), np.asarray(params["mean"]["bias"], np.float32))
+        self.log_std = (np.asarray(params["log_std"]["kernel"], np.float32),
+                        np.asarray(params["log_std"]["bias"], np.float32))
+
+    def __call__(self, obs: np.ndarray, eps: np.ndarray) -> np.ndarray:
+        # Row by row: a matrix product rounds differently with the number of rows, and a dataset must not
+        # depend on how many envs ran side by side.
+        obs, eps = np.asarray(obs, np.float32), np.asarray(eps, np.float32)
+        return np.stack([self._one(o, e) for o, e in zip(obs, eps, strict=True)])
+
+    def _one(self, obs: np.ndarray, eps: np.ndarray) -> np.ndarray:
+        from rlpd_cli.agents.networks import LOG_STD_MAX, LOG_STD_MIN
+
+        x = obs
+        for kernel, bias in self.layers:
+            x = np.maximum(x @ kernel + bias, 0.0)
+        mean = x @ self.mean[0] + self.mean[1]
+        log_std = np.clip(x @ self.log_std[0] + self.log_std[1], LOG_STD_MIN, LOG_STD_MAX)
+        return np.tanh(mean + np.exp(log_std) * eps).astype(np.float32)
+
+
+def evaluate_policy(env_id: str, act: Callable | None, act_dim: int, episodes: int, seed: int,
+                    envs: list | None = None) -> np.ndarray:
+    """Returns of `episodes` stochastic episodes (act=None: uniform random actions)."""
+    eps = rollout(env_id, act, act_dim, episodes=episodes, seed=seed, envs=envs)
+    return np.array([float(np.sum(e["rewards"])) for e in eps])
+
+
+def train_behaviour(body: str, work_dir: Path, steps: int | None = None, env_id: str | None = None, seed: int = 0,
+                    eval_every: int = 5_000, eval_episodes: int = 5, start_training: int = 5_000,
+                    progress: Callable[[dict[str, Any]], None] | None = None) -> Path:
+    """Train (or resume) the behaviour SAC of `body` in `work_dir`; returns work_dir.
+
+    `body` is a key of BODIES, or any name together with `env_id` (a gymnasium id with Box observations
+    and bounded Box actions): the same code path makes datasets for your own env.
+
+    Resumable: a checkpoint is written at every evaluation; running again continues from it (the episode
+    in flight at the checkpoint is cut there, marked truncated). `progress` gets one dict per evaluation.
+    """
+    import jax
+
+    from rlpd_cli import agents
+    from rlpd_cli.data.buffer import MixedSampler, ReplayBuffer
+    from rlpd_cli.train import Checkpoint, LoopState, check_finite
+
+    spec = resolve_body(body, env_id)
+    steps = steps or spec.train_steps
+    work_dir = Path(work_dir)
+    (work_dir / "snapshots").mkdir(parents=True, exist_ok=True)
+    env = make_env(spec.env_id)
+    check_spaces(env, spec.env_id)
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    config = behaviour_config(act_dim)
+    meta_path = work_dir / "run.json"
+    meta = {"body": body, "env_id": spec.env_id, "steps": steps, "seed": seed, "eval_every": eval_every,
+            "eval_episodes": eval_episodes, "start_training": start_training,
+            "agent": config.model_dump(mode="json")}
+    if meta_path.exists():
+        old = json.loads(meta_path.read_text())
+        if {k: v for k, v in old.items() if k != "steps"} != {k: v for k, v in meta.items() if k != "steps"}:
+            raise DatasetError(f"{work_dir} holds a behaviour run with other settings",
+                               hint="use another --work-dir, or remove it to start over")
+    meta_path.write_text(json.dumps(meta, indent=1))
+
+    agent = agents.create_agent(config, obs_dim, act_dim, seed)
+    buffer = ReplayBuffer(obs_dim, act_dim, steps)
+    stream = Transitions(obs_dim, act_dim, steps)
+    rng = np.random.default_rng(seed)
+    state = LoopState()
+    ckpt = Checkpoint(work_dir / "checkpoint")
+    if ckpt.exists():
+        agent, buffer, rng, state = ckpt.load(agent, buffer)
+        buffer = _grow(buffer, steps)
+        stream.load(ckpt.path / "transitions.npz")
+        if stream.size and not (stream.terminations[stream.size - 1] or stream.truncations[stream.size - 1]):
+            stream.truncations[stream.size - 1] = True  # the episode in flight was cut by the stop
+        _truncate_jsonl(work_dir / "evals.jsonl", state.step)
+    sampler = MixedSampler(buffer, None, config.batch_size, 0)
+    eval_envs = [make_env(spec.env_id) for _ in range(min(eval_episodes, 5))]
+
+    started = time.perf_counter()
+    wall_before = state.wall_time_s
+
+    def evaluate(step: int) -> None:
+        params = jax.device_get(agent.actor.params)
+        act = NumpyActor(params)
+        returns = evaluate_policy(spec.env_id, act, act_dim, eval_episodes, seed=100_000 + step, envs=eval_envs)
+        save_params(params, config, obs_dim, act_dim, work_dir / "snapshots" / f"actor-{step:07d}.msgpack")
+        row = {"step": step, "return_mean": float(returns.mean()), "return_std": float(returns.std()),
+               "wall_time_s": wall_before + time.perf_counter() - started, "episodes": state.episodes}
+        with open(work_dir / "evals.jsonl", "a") as f:
+            f.write(json.dumps(row) + "\n")
+        if progress is not None:
+            progress({**row, "total_steps": steps})
+
+    def checkpoint() -> None:
+        state.wall_time_s = wall_before + time.perf_counter() - started
+        tmp_stream = work_dir / "transitions.tmp.npz"
+        stream.save(tmp_stream)
+        ckpt.save(agent, buffer, rng, state)
+        os.replace(tmp_stream, ckpt.path / "transitions.npz")
+
+    if state.step == 0:
+        evaluate(0)
+    actor = NumpyActor(jax.device_get(agent.actor.params))
+    obs, _ = env.reset(seed=seed * 1_000_003 + state.episodes)
+    try:
+        while state.step < steps:
+            state.step += 1
+            if state.step <= start_training:
+                action = rng.uniform(-1.0, 1.0, size=act_dim).astype(np.float32)
+            else:
+                action = actor(obs[None], rng.standard_normal((1, act_dim)))[0]
+            next_obs, reward, terminated, truncated, _ = env.step(action)
+            buffer.insert(obs, action, np.float32(reward), 0.0 if terminated else 1.0, next_obs)
+            stream.add(obs, action, reward, terminated, truncated, next_obs)
+            obs = next_obs
+            if terminated or truncated:
+                state.episodes += 1
+                obs, _ = env.reset(seed=seed * 1_000_003 + state.episodes)
+            if state.step > start_training:
+                agent, metrics = agents.update(agent, sampler.sample(rng, 1))
+                actor = NumpyActor(jax.device_get(agent.actor.params))
+                if state.step % 1000 == 0:
+                    check_finite(metrics, state.step)
+            if state.step % eval_every == 0 or state.step == steps:
+                evaluate(state.step)
+                checkpoint()
+    except KeyboardInterrupt:
+        checkpoint()
+        raise
+    (work_dir / "done.json").write_text(json.dumps({"steps": state.step, "wall_time_s": state.wall_time_s}))
+    return work_dir
+
+
+def _grow(buffer, capacity: int):
+    """A resumed run may have been asked for more steps than it was started with."""
+    if buffer.capacity >= capacity:
+        return buffer
+    from rlpd_cli.data.buffer import ReplayBuffer
+
+    bigger = ReplayBuffer(buffer.obs_dim, buffer.act_dim, capacity)
+    bigger._insert_many(buffer.gather(np.arange(buffer.size)))
+    return bigger
+
+
+def _truncate_jsonl(path: Path, step: int) -> None:
+    if not path.exists():
+        return
+    rows = [line for line in path.read_text().splitlines() if line and json.loads(line)["step"] <= step]
+    path.write_text("".join(r + "\n" for r in rows))
+
+
+def read_evals(work_dir: Path) -> list[dict]:
+    path = Path(work_dir) / "evals.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines() if line] if path.exists() else []
+
+
+def save_params(params, config, obs_dim: int, act_dim: int, path: Path) -> None:
+    """An actor alone (what is shipped): msgpack of its params, the agent config and the dims."""
+    import jax
+    from flax import serialization
+
+    payload = {"format": "rlpd-actor-1", "config": config.model_dump_json(), "dims": [obs_dim, act_dim],
+               "params": serialization.to_state_dict(jax.device_get(params))}
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(serialization.msgpack_serialize(payload))
+    os.replace(tmp, path)
+
+
+def load_params(path: Path) -> tuple[Any, Any, int, int]:
+    """(actor params, agent config, obs_dim, act_dim) of a file written by `save_params`."""
+    from flax import serialization
+
+    from rlpd_cli.specs import AgentConfig
+
+    try:
+        payload = serialization.msgpack_restore(Path(path).read_bytes())
+    except (OSError, ValueError) as exc:
+        raise DatasetError(f"{path}: cannot read behaviour policy ({exc})") from None
+    if not isinstance(payload, dict) or payload.get("format") != "rlpd-actor-1":
+        raise DatasetError(f"{path}: not a behaviour policy file (format rlpd-actor-1)")
+    obs_dim, act_dim = (int(d) for d in payload["dims"])
+    return payload["params"], AgentConfig.model_validate_json(payload["config"]), obs_dim, act_dim
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Rollouts
+# ---------------------------------------------------------------------------------------------------------
+
+def rollout(env_id: str, act: Callable[[np.ndarray, np.ndarray], np.ndarray] | None, act_dim: int, *,
+            episodes: int | None = None, transitions: int | None = None, seed: int = 0, width: int = 8,
+            envs: list | None = None, progress: Callable[[int, int], None] | None = None) -> list[dict]:
+    """Stochastic episodes of `act` (None: uniform actions) in lockstep envs.
+
+    Exactly one of `episodes` / `transitions` bounds the output; with `transitions` the last episode is cut
+    at the budget and marked truncated. Episode k is a function of (seed, k) alone (see the module doc).
+    Each episode: observations [T+1, d], actions [T, a], rewards, terminations, truncations [T], seed.
+    """
+    if (episodes is None) == (transitions is None):
+        raise ValueError("give exactly one of episodes / transitions")
+    own = envs is None
+    envs = envs if envs is not None else [make_env(env_id) for _ in range(width)]
+    done: dict[int, dict] = {}
+    live: dict[int, dict] = {}  # slot -> episode in progress
+    next_k = 0
+    total = episodes if episodes is not None else transitions
+
+    def finished_steps() -> int:
+        return sum(len(e["rewards"]) for e in done.values())
+
+    def need_more() -> bool:
+        if episodes is not None:
+            return next_k < episodes
+        # Live episodes only grow, so once done + live steps reach the budget, episodes 0..next_k-1 cover it.
+        return finished_steps() + sum(len(e["rewards"]) for e in live.values()) < transitions
+
+    def start(slot: int) -> None:
+        nonlocal next_k
+        k = next_k
+        next_k += 1
+        reset_seed = seed * 1_000_003 + k
+        obs, _ = envs[slot].reset(seed=reset_seed)
+        live[slot] = {"k": k, "seed": reset_seed, "rng": np.random.default_rng([seed, k]), "obs": [obs],
+                      "actions": [], "rewards": [], "terminations": [], "truncations": []}
+
+    for slot in range(len(envs)):
+        if need_more():
+            start(slot)
+    while live:
+        slots = sorted(live)
+        noise = np.stack([live[s]["rng"].standard_normal(act_dim) if act is not None
+                          else live[s]["rng"].uniform(-1.0, 1.0, act_dim) for s in slots])
+        if act is None:
+            actions = noise.astype(np.float32)
+        else:
+            obs = np.stack([live[s]["obs"][-1] for s in slots]).astype(np.float32)
+            actions = np.asarray(act(obs, noise), np.float32)
+        for slot, action in zip(slots, actions, strict=True):
+            ep = live[slot]
+            obs, reward, terminated, truncated, _ = envs[slot].step(action)
+            ep["obs"].append(obs)
+            ep["actions"].append(action)
+            ep["rewards"].append(float(reward))
+            ep["terminations"].append(bool(terminated))
+            ep["truncations"].append(bool(truncated))
+            if terminated or truncated:
+                del live[slot]
+                done[ep["k"]] = ep
+                if progress is not None:
+                    progress(min(finished_steps(), total) if transitions else len(done), total)
+                if need_more():
+                    start(slot)
+    if own:
+        for env in envs:
+            env.close()
+    out, steps = [], 0
+    for k in sorted(done):
+        ep = done[k]
+        if episodes is not None and k >= episodes:
+            break
+        T = len(ep["rewards"])
+        if transitions is not None:
+            if steps >= transitions:
+                break
+            T = min(T, transitions - steps)
+        cut = T < len(ep["rewards"])
+        episode = {
+            "seed": ep["seed"],
+            "observations": np.asarray(ep["obs"][: T + 1], np.float32),
+            "actions": np.asarray(ep["actions"][:T], np.float32),
+            "rewards": np.asarray(ep["rewards"][:T], np.float64),
+            "terminations": np.asarray(ep["terminations"][:T], bool),
+            "truncations": np.asarray(ep["truncations"][:T], bool),
+        }
+        if cut:
+            episode["truncations"][-1] = True
+        out.append(episode)
+        steps += T
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Choosing medium and expert, and the shipped files
+# ---------------------------------------------------------------------------------------------------------
+
+def record_path(policy_dir: Path, body: str) -> Path:
+    return Path(policy_dir) / f"{body}.json"
+
+
+def policy_path(policy_dir: Path, body: str, level: str) -> Path:
+    return Path(policy_dir) / f"{body}-{level}.msgpack"
+
+
+def replay_path(policy_dir: Path, body: str) -> Path:
+    return Path(policy_dir) / f"{body}-medium-replay.npz"
+
+
+def _cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or platform.machine()
+
+
+def finalize_behaviour(work_dir: Path, policy_dir: Path, final_episodes: int = 10, candidates: int = 3,
+                       seed: int = 0, log: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Pick expert and medium from a (finished or stopped) training run and write the shipped files.
+
+    expert: of the `candidates` best evaluations, the one with the best mean over `final_episodes` fresh
+    stochastic episodes; medium: the evaluation before the expert's step whose return is nearest a third of
+    the expert's (re-evaluated the same way); ref_min_score: the uniform policy's mean return over
+    `final_episodes` episodes, ref_max_score: the expert's. Returns the record (also written as json).
+    """
+    work_dir, policy_dir = Path(work_dir), Path(policy_dir)
+    say = log or (lambda _msg: None)
+    meta_path = work_dir / "run.json"
+    if not meta_path.exists():
+        raise DatasetError(f"{work_dir}: no behaviour training run here (no run.json)",
+                           hint="train first: `rlpd data train-behaviour BODY`")
+    meta = json.loads(meta_path.read_text())
+    evals = [e for e in read_evals(work_dir) if e["step"] > 0]
+    snap = work_dir / "snapshots"
+    evals = [e for e in evals if (snap / f"actor-{e['step']:07d}.msgpack").exists()]
+    if len(evals) < 2:
+        raise DatasetError(f"{work_dir}: fewer than two evaluated snapshots; train longer")
+    name, env_id = meta["body"], meta["env_id"]
+    env = make_env(env_id)
+    act_dim = env.action_space.shape[0]
+    envs = [make_env(env_id) for _ in range(min(final_episodes, 8))]
+
+    def score(step: int, label: str) -> np.ndarray:
+        params, *_ = load_params(snap / f"actor-{step:07d}.msgpack")
+        returns = evaluate_policy(env_id, NumpyActor(params), act_dim, final_episodes, seed=seed + 7, envs=envs)
+        say(f"{label} candidate at step {step}: return {returns.mean():.1f} ± {returns.std():.1f}")
+        return returns
+
+    ranked = sorted(evals, key=lambda e: -e["return_mean"])[:candidates]
+    scored = [(e["step"], score(e["step"], "expert")) for e in ranked]
+    expert_step, expert_returns = max(scored, key=lambda s: s[1].mean())
+    target = expert_returns.mean() / 3.0
+    before = [e for e in evals if e["step"] < expert_step] or evals
+    medium_eval = min(before, key=lambda e: abs(e["return_mean"] - target))
+    medium_step = medium_eval["step"]
+    medium_returns = score(medium_step, "medium")
+    random_returns = evaluate_policy(env_id, None, act_dim, final_episodes, seed=seed + 7, envs=envs)
+    say(f"uniform random policy: return {random_returns.mean():.1f} ± {random_returns.std():.1f}")
+
+    policy_dir.mkdir(parents=True, exist_ok=True)
+    for level, step in (("medium", medium_step), ("expert", expert_step)):
+        shutil.copyfile(snap / f"actor-{step:07d}.msgpack", policy_path(policy_dir, name, level))
+    stream_file = work_dir / "checkpoint" / "transitions.npz"
+    if not stream_file.exists():
+        raise DatasetError(f"{work_dir}: the training stream (checkpoint/transitions.npz) is missing")
+    with np.load(stream_file) as f:
+        stream = {k: f[k][:medium_step] for k in Transitions.KEYS}
+    stream["truncations"][-1] |= ~stream["terminations"][-1]  # the buffer is cut at the medium point
+    ends = stream["terminations"] | stream["truncations"]
+    np.savez_compressed(
+        replay_path(policy_dir, name), observations=stream["observations"], actions=stream["actions"],
+        rewards=stream["rewards"], terminations=stream["terminations"], truncations=stream["truncations"],
+        final_observations=stream["next_observations"][ends])
+    done = json.loads((work_dir / "done.json").read_text()) if (work_dir / "done.json").exists() else None
+    all_evals = read_evals(work_dir)
+    record = {
+        "body": name, "env_id": env_id, "algorithm": "SAC (rlpd `sac` preset, 2x256, UTD 1, target entropy -|A|)",
+        "seed": meta["seed"], "trained_steps": max(e["step"] for e in all_evals),
+        "planned_steps": meta["steps"], "finished": done is not None,
+        "train_wall_time_s": max(e["wall_time_s"] for e in all_evals), "cpu": _cpu_name(),
+        "expert_step": expert_step, "medium_step": medium_step,
+        "expert_return": float(expert_returns.mean()), "expert_return_std": float(expert_returns.std()),
+        "medium_return": float(medium_returns.mean()), "medium_return_std": float(medium_returns.std()),
+        "random_return": float(random_returns.mean()), "random_return_std": float(random_returns.std()),
+        "ref_min_score": float(random_returns.mean()), "ref_max_score": float(expert_returns.mean()),
+        "final_episodes": final_episodes, "medium_replay_transitions": int(medium_step),
+        "medium_replay_episodes": int(ends.sum()),
+        "evals": [{"step": e["step"], "return_mean": round(e["return_mean"], 1)} for e in all_evals],
+    }
+    if name in BODIES:
+        record["d4rl_expert_return"] = BODIES[name].d4rl_expert
+        record["d4rl_random_return"] = BODIES[name].d4rl_random
+    record_path(policy_dir, name).write_text(json.dumps(record, indent=1) + "\n")
+    for e in [env, *envs]:
+        e.close()
+    return record
+
+
+def read_record(policy_dir: Path, body: str) -> dict[str, Any]:
+    path = record_path(policy_dir, body)
+    if not path.exists():
+        hint = (f"retrain it: `rlpd data train-behaviour {body}`" if body in BODIES else
+                f"train one: `rlpd data train-behaviour {body} --env ENV_ID`")
+        raise DatasetError(f"no behaviour policies for {body!r} in {policy_dir}", hint=hint)
+    return json.loads(path.read_text())
+
+
+def load_replay(policy_dir: Path, body: str) -> list[dict]:
+    """The shipped medium-replay stream split into episodes (observations [T+1, d] each)."""
+    with np.load(replay_path(policy_dir, body)) as f:
+        data = {k: f[k] for k in f.files}
+    ends = np.flatnonzero(data["terminations"] | data["truncations"])
+    episodes, start = [], 0
+    for j, end in enumerate(ends):
+        sl = slice(start, end + 1)
+        episodes.append({
+            "seed": None,
+            "observations": np.concatenate([data["observations"][sl], data["final_observations"][j][None]]),
+            "actions": data["actions"][sl], "rewards": data["rewards"][sl].astype(np.float64),
+            "terminations": data["terminations"][sl], "truncations": data["truncations"][sl],
+        })
+        start = end + 1
+    return episodes
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The datasets
+# ---------------------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class LocomotionDataset:
+    """A generated D4RL-style dataset: `level` of `body`, from the behaviour policies in `policy_dir`."""
+
+    body: str
+    level: str  # random | medium | medium-replay | expert | medium-expert | expert-narrow
+    size: int  # transitions per rolled-out part (episodes for expert-narrow); medium-replay: the whole buffer
+    seed: int = 0
+    policy_dir: Path = POLICY_DIR
+
+    @property
+    def dataset_id(self) -> str:
+        return f"rlpd/{self.body}/{self.level}-v0"
+
+    @property
+    def name(self) -> str:
+        return f"{self.body}-{self.level}-gen"
+
+    @property
+    def task(self) -> str:
+        return self.name
+
+    def write(self, dataset_id: str | None = None, progress: Callable[[int, int], None] | None = None) -> str:
+        return write_locomotion(self, dataset_id, progress)
+
+
+DATASET_SIZE = 100_000  # transitions of random / medium / expert (D4RL: 1M; seconds to roll out here)
+NARROW_EPISODES = 15
+NARROW_BODY = "hopper"
+
+
+def shipped_bodies() -> tuple[str, ...]:
+    """The bodies whose behaviour policies ship with the package (their record is in POLICY_DIR)."""
+    return tuple(b for b in BODIES if record_path(POLICY_DIR, b).exists())
+
+
+def generated_datasets() -> dict[str, LocomotionDataset]:
+    """The registered generated datasets, by dataset id: every level of every shipped body, and the narrow
+    expert data of NARROW_BODY."""
+    out = {}
+    for body in shipped_bodies():
+        for level in LEVELS:
+            out[f"rlpd/{body}/{level}-v0"] = LocomotionDataset(body, level, DATASET_SIZE)
+        if body == NARROW_BODY:
+            narrow = LocomotionDataset(body, "expert-narrow", NARROW_EPISODES)
+            out[narrow.dataset_id] = narrow
+    return out
+
+
+def level_episodes(spec: LocomotionDataset, progress: Callable[[int, int], None] | None = None) -> list[dict]:
+    """The episodes of one dataset (medium-expert: medium's then expert's, the same episodes as theirs)."""
+    record = read_record(spec.policy_dir, spec.body)
+    env_id = record["env_id"]
+    env = make_env(env_id)
+    act_dim = env.action_space.shape[0]
+    env.close()
+    if spec.level == "medium-replay":
+        if not replay_path(spec.policy_dir, spec.body).exists():
+            raise DatasetError(f"no medium-replay stream for {spec.body!r} in {spec.policy_dir}")
+        return load_replay(spec.policy_dir, spec.body)
+    if spec.level == "medium-expert":
+        parts = [dataclass_replace(spec, level="medium"), dataclass_replace(spec, level="expert")]
+        return [ep for part in parts for ep in level_episodes(part, progress)]
+    if spec.level == "random":
+        act = None
+    else:
+        policy = "expert" if spec.level == "expert-narrow" else spec.level
+        path = policy_path(spec.policy_dir, spec.body, policy)
+        if not path.exists():
+            raise DatasetError(f"no {policy} policy for {spec.body!r} in {spec.policy_dir} ({path.name})")
+        params, *_ = load_params(path)
+        act = NumpyActor(params)
+    if spec.level == "expert-narrow":
+        return rollout(env_id, act, act_dim, episodes=spec.size, seed=spec.seed, progress=progress)
+    return rollout(env_id, act, act_dim, transitions=spec.size, seed=spec.seed, progress=progress)
+
+
+def dataclass_replace(spec: LocomotionDataset, **changes: Any) -> LocomotionDataset:
+    import dataclasses
+
+    return dataclasses.replace(spec, **changes)
+
+
+DESCRIPTIONS = {
+    "random": "uniform random actions",
+    "medium": "stochastic rollouts of the SAC policy stopped at about a third of the expert's return",
+    "medium-replay": "the SAC training run's replay buffer from its first step up to the medium policy "
+                     "(uniform warm-up steps included)",
+    "expert": "stochastic rollouts of the best SAC policy of the training run",
+    "medium-expert": "the medium and expert datasets concatenated",
+    "expert-narrow": "a handful of stochastic episodes of the expert policy (narrow demonstrations)",
+}
+
+
+def write_locomotion(spec: LocomotionDataset, dataset_id: str | None = None,
+                     progress: Callable[[int, int], None] | None = None) -> str:
+    """Roll out `spec` and write it with minari's own API (ref scores from the behaviour record)."""
+    import copy
+
+    import gymnasium as gym
+    import minari
+    from minari.data_collector import EpisodeBuffer
+
+    from rlpd_cli.envs.wrappers import quiet, register_envs
+
+    register_envs()
+    dataset_id = dataset_id or spec.dataset_id
+    record = read_record(spec.policy_dir, spec.body)
+    episodes = level_episodes(spec, progress)
+    env_spec = copy.deepcopy(gym.spec(record["env_id"]))
+    env_spec.max_episode_steps = HORIZON
+    obs_space = gym.make(env_spec).observation_space
+    buffers = [EpisodeBuffer(
+        id=i, seed=ep["seed"],
+        observations=np.asarray(ep["observations"], obs_space.dtype),
+        actions=np.asarray(ep["actions"], np.float32), rewards=list(ep["rewards"]),
+        terminations=list(ep["terminations"]), truncations=list(ep["truncations"]), infos={},
+    ) for i, ep in enumerate(episodes)]
+    returns = [float(np.sum(ep["rewards"])) for ep in episodes]
+    steps = sum(len(ep["rewards"]) for ep in episodes)
+    with quiet():
+        minari.create_dataset_from_buffers(
+            dataset_id=dataset_id, buffer=buffers, env=env_spec, eval_env=env_spec,
+            algorithm_name=f"rlpd-sac-behaviour-{spec.level}", author="rlpd",
+            code_permalink="rlpd_cli/data/behaviour.py",
+            ref_min_score=record["ref_min_score"], ref_max_score=record["ref_max_score"],
+            description=(f"D4RL-style {spec.level} data for {record['env_id']}: {DESCRIPTIONS[spec.level]}. "
+                         f"{len(buffers)} episodes, {steps} transitions, mean episode return "
+                         f"{np.mean(returns):.1f}. Behaviour policy: {record['algorithm']}, trained "
+                         f"{record['trained_steps']} env steps (medium at {record['medium_step']}, expert at "
+                         f"{record['expert_step']}). Reference scores: uniform-random return "
+                         f"{record['ref_min_score']:.1f}, expert return {record['ref_max_score']:.1f}. "
+                         f"Generated by rlpd, seed {spec.seed}."),
+        )
+    return dataset_id
+
+
+def generate_from_policies(body: str, policy_dir: Path, level: str, size: int = DATASET_SIZE, seed: int = 0,
+                           progress: Callable[[int, int], None] | None = None, force: bool = False) -> str:
+    """Your own env: roll out `level` of the policies `rlpd data train-behaviour BODY` wrote into
+    `policy_dir`, as the Minari dataset rlpd/BODY/LEVEL-v0 in the store. Returns its id."""
+    from rlpd_cli.data.store import generate_spec
+
+    if level not in LEVELS:
+        raise DatasetError(f"unknown level {level!r}", hint=f"levels: {', '.join(LEVELS)}")
+    read_record(Path(policy_dir), body)  # a clear error before any work
+    return generate_spec(LocomotionDataset(body, level, size, seed, Path(policy_dir)), progress, force)
+
+
+def dataset_summary(dataset_id: str) -> str:
+    """'N episodes, M transitions, mean return R (ref lo / hi)' of a local Minari dataset."""
+    import h5py
+
+    from rlpd_cli.data.sources import minari_data_path
+    from rlpd_cli.data.store import resolve
+
+    path = resolve(dataset_id)
+    data = minari_data_path(path) if path is not None else None
+    if data is None:
+        return ""
+    meta = json.loads((data / "metadata.json").read_text())
+    with h5py.File(data / "main_data.hdf5", "r") as f:
+        returns = [float(np.sum(f[k]["rewards"][:])) for k in f]
+    text = (f"{meta.get('total_episodes')} episodes, {meta.get('total_steps')} transitions, mean return "
+            f"{np.mean(returns):.1f}")
+    if meta.get("ref_min_score") is not None and meta.get("ref_max_score") is not None:
+        lo, hi = meta["ref_min_score"], meta["ref_max_score"]
+        text += f" (normalized {100 * (np.mean(returns) - lo) / (hi - lo):.1f}; refs {lo:.1f} / {hi:.1f})"
+    return text

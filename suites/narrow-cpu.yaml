@@ -1,0 +1,24 @@
+# Narrow demonstrations (the paper's Fig. 7 setting, CPU-sized): 15 stochastic episodes of our Hopper SAC
+# expert (`hopper-expert-narrow-gen`, 15k transitions on one state manifold) and RLPD at a high UTD. With
+# data this narrow, critics trained half on it extrapolate to the actions the data never shows; LayerNorm
+# bounds that extrapolation. Hopper ends an episode when it falls, so an over-optimistic critic is punished
+# at once: where LayerNorm matters, it should show in the score and not only in q_max (train.csv).
+# Variants: RLPD; RLPD without LayerNorm; the same agent with no offline data (sampling ratio 0).
+# ~4.5 min per run (2 x 64, UTD 10, 8k steps): ~35 min on 2 cores for the 15 runs (estimate).
+# Sharper, slower: --set agent.utd=20. The sampling-ratio sweep on the same data:
+#   rlpd ablate --suite suites/narrow-cpu.yaml --factor sampling --levels 0.25,0.5,0.75
+name: narrow-cpu
+description: 15 expert Hopper episodes, high UTD - RLPD with / without LayerNorm vs no data (paper Fig. 7, CPU-sized)
+seeds: 5
+budget: {steps: 8000, start_training: 1000, eval_every: 1000, eval_episodes: 5, log_every: 500, checkpoint_every: 4000}
+agent:
+  preset: locomotion
+  hidden_dim: 64
+  ensemble_size: 10
+  utd: 10
+  init_temperature: 0.1
+tasks: [hopper-expert-narrow-gen]
+variants:
+  rlpd: {}
+  rlpd-no-ln: {critic_layer_norm: false}
+  online: {algo: online}

@@ -1,0 +1,256 @@
+"""D4RL-style locomotion data made here: SAC behaviour training (resumable), the choice of medium and expert,
+every level written as a real Minari dataset, the shipped policies, the generated tasks and suites."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rlpd_cli.data import behaviour
+from rlpd_cli.data.behaviour import LEVELS
+from tests.test_runner import rlpd
+
+SUITES = Path(__file__).resolve().parent.parent / "suites"
+
+
+def _load(dataset_id: str):
+    import minari  # reads $MINARI_DATASETS_PATH, the `store` fixture's private store
+
+    return minari.load_dataset(dataset_id)
+
+
+def _check_episodes(dataset, obs_dim: int, act_dim: int) -> list:
+    episodes = list(dataset.iterate_episodes())
+    assert episodes
+    for ep in episodes:
+        T = len(ep.rewards)
+        assert ep.observations.shape == (T + 1, obs_dim) and ep.actions.shape == (T, act_dim)
+        assert ep.terminations.shape == ep.truncations.shape == (T,)
+        # one boundary per episode, at its last step; a terminal step is never also a truncation
+        assert ep.terminations[-1] or ep.truncations[-1]
+        assert not (ep.terminations[:-1] | ep.truncations[:-1]).any()
+        assert not (ep.terminations & ep.truncations).any()
+        assert np.all(np.abs(ep.actions) <= 1.0)
+    return episodes
+
+
+@pytest.fixture(scope="module")
+def tiny_policies(tmp_path_factory):
+    """A tiny real training run (400 steps, then resumed to 600) finalized into a policy dir."""
+    work = tmp_path_factory.mktemp("behaviour") / "hopper"
+    rows = []
+    behaviour.train_behaviour("hopper", work, steps=400, eval_every=100, eval_episodes=2, start_training=250,
+                              progress=rows.append)
+    behaviour.train_behaviour("hopper", work, steps=600, eval_every=100, eval_episodes=2, start_training=250,
+                              progress=rows.append)
+    policies = work.parent / "policies"
+    record = behaviour.finalize_behaviour(work, policies, final_episodes=2, candidates=2)
+    return work, policies, record, rows
+
+
+def test_training_resumes_from_its_checkpoint_and_records_the_stream(tiny_policies):
+    work, _, record, rows = tiny_policies
+    assert [r["step"] for r in rows] == [0, 100, 200, 300, 400, 500, 600]  # the resume did not start over
+    assert [e["step"] for e in behaviour.read_evals(work)] == [0, 100, 200, 300, 400, 500, 600]
+    with np.load(work / "checkpoint" / "transitions.npz") as f:
+        assert len(f["rewards"]) == 600
+        ends = f["terminations"] | f["truncations"]
+        assert ends[399]  # the episode in flight at the stop is cut there
+        # inside an episode, next_obs is the next row's obs
+        inner = np.flatnonzero(~ends[:-1])
+        np.testing.assert_array_equal(f["next_observations"][inner], f["observations"][inner + 1])
+    assert record["trained_steps"] == 600 and record["finished"]
+    assert record["medium_step"] < record["expert_step"] or record["medium_step"] == min(
+        e["step"] for e in record["evals"] if e["step"] > 0)
+    assert record["ref_min_score"] == record["random_return"] and record["ref_max_score"] == record["expert_return"]
+
+
+def test_a_run_with_other_settings_in_the_same_dir_is_refused(tiny_policies):
+    from rlpd_cli.errors import DatasetError
+
+    work, *_ = tiny_policies
+    with pytest.raises(DatasetError, match="other settings"):
+        behaviour.train_behaviour("hopper", work, steps=600, eval_every=50, eval_episodes=2, start_training=250)
+
+
+@pytest.mark.parametrize("level", LEVELS)
+def test_every_level_is_a_minari_dataset_with_boundaries_and_reference_scores(tiny_policies, store, level):
+    _, policies, record, _ = tiny_policies
+    dataset_id = behaviour.generate_from_policies("hopper", policies, level, size=300)
+    assert dataset_id == f"rlpd/hopper/{level}-v0"
+    dataset = _load(dataset_id)
+    episodes = _check_episodes(dataset, 11, 3)
+    steps = sum(len(ep.rewards) for ep in episodes)
+    expected = {"medium-replay": record["medium_step"], "medium-expert": 600}.get(level, 300)
+    assert steps == dataset.total_steps == expected
+    assert dataset.storage.metadata["ref_min_score"] == pytest.approx(record["ref_min_score"])
+    assert dataset.storage.metadata["ref_max_score"] == pytest.approx(record["ref_max_score"])
+    # what rlpd trains on: the same transitions through its own loader
+    from rlpd_cli.data.store import load_raw
+
+    raw = load_raw([dataset_id], "test")
+    assert raw.actions.shape == (steps, 3)
+
+
+def test_medium_replay_is_the_training_stream_up_to_the_medium_policy(tiny_policies, store):
+    work, policies, record, _ = tiny_policies
+    episodes = behaviour.load_replay(policies, "hopper")
+    with np.load(work / "checkpoint" / "transitions.npz") as f:
+        n = record["medium_step"]
+        np.testing.assert_array_equal(np.concatenate([e["actions"] for e in episodes]), f["actions"][:n])
+        np.testing.assert_array_equal(np.concatenate([e["observations"][1:] for e in episodes]),
+                                      f["next_observations"][:n])
+
+
+def test_medium_expert_is_medium_then_expert(tiny_policies, store):
+    _, policies, *_ = tiny_policies
+    parts = [behaviour.level_episodes(behaviour.LocomotionDataset("hopper", lv, 300, 0, policies))
+             for lv in ("medium", "expert", "medium-expert")]
+    np.testing.assert_array_equal(np.concatenate([e["actions"] for e in parts[0] + parts[1]]),
+                                  np.concatenate([e["actions"] for e in parts[2]]))
+
+
+def test_same_seed_same_dataset_other_seed_other_data(store):
+    def actions(seed: int, force: bool) -> np.ndarray:
+        dataset_id = behaviour.generate_from_policies("hopper", behaviour.POLICY_DIR, "medium", size=250,
+                                                      seed=seed, force=force)
+        return np.concatenate([ep.actions for ep in _load(dataset_id).iterate_episodes()])
+
+    first = actions(0, force=False)
+    np.testing.assert_array_equal(first, actions(0, force=True))
+    assert not np.array_equal(first, actions(1, force=True))
+
+
+def test_rollouts_do_not_depend_on_how_many_envs_run_side_by_side():
+    params, *_ = behaviour.load_params(behaviour.policy_path(behaviour.POLICY_DIR, "hopper", "medium"))
+    act = behaviour.NumpyActor(params)
+    one = behaviour.rollout("Hopper-v5", act, 3, transitions=400, seed=3, width=1)
+    many = behaviour.rollout("Hopper-v5", act, 3, transitions=400, seed=3, width=5)
+    assert len(one) == len(many)
+    for a, b in zip(one, many, strict=True):
+        np.testing.assert_array_equal(a["actions"], b["actions"])
+
+
+def test_numpy_actor_is_the_networks_policy():
+    import jax
+    import jax.numpy as jnp
+
+    from rlpd_cli.agents.sac import networks
+
+    params, config, obs_dim, act_dim = behaviour.load_params(
+        behaviour.policy_path(behaviour.POLICY_DIR, "hopper", "expert"))
+    obs = np.random.default_rng(0).standard_normal((4, obs_dim)).astype(np.float32)
+    eps = np.random.default_rng(1).standard_normal((4, act_dim)).astype(np.float32)
+    mean, log_std = networks(config, act_dim).actor.apply({"params": jax.tree.map(jnp.asarray, params)}, obs)
+    expected = np.tanh(np.asarray(mean) + np.exp(np.asarray(log_std)) * eps)
+    np.testing.assert_allclose(behaviour.NumpyActor(params)(obs, eps), expected, rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.parametrize("body", behaviour.shipped_bodies())
+def test_shipped_random_and_expert_policies_normalize_near_0_and_100(body):
+    record = behaviour.read_record(behaviour.POLICY_DIR, body)
+    lo, hi = record["ref_min_score"], record["ref_max_score"]
+    params, *_ = behaviour.load_params(behaviour.policy_path(behaviour.POLICY_DIR, body, "expert"))
+    act_dim = params["mean"]["bias"].shape[0]
+    env_id = record["env_id"]
+
+    def normalized(act) -> float:  # fresh episodes: not the ones the references were measured on
+        returns = behaviour.evaluate_policy(env_id, act, act_dim, episodes=4, seed=12345)
+        return 100 * (returns.mean() - lo) / (hi - lo)
+
+    assert abs(normalized(None)) < 5
+    assert 80 < normalized(behaviour.NumpyActor(params)) < 120
+    medium, *_ = behaviour.load_params(behaviour.policy_path(behaviour.POLICY_DIR, body, "medium"))
+    assert 10 < normalized(behaviour.NumpyActor(medium)) < 60  # D4RL's "about a third of expert"
+
+
+def test_shipped_files_are_package_data_and_documented_in_the_record():
+    import tomllib
+
+    pyproject = tomllib.loads((SUITES.parent / "pyproject.toml").read_text())
+    assert "policies/*" in pyproject["tool"]["setuptools"]["package-data"]["rlpd_cli.data"]
+    for body in behaviour.shipped_bodies():
+        record = json.loads(behaviour.record_path(behaviour.POLICY_DIR, body).read_text())
+        for key in ("trained_steps", "train_wall_time_s", "cpu", "expert_return", "medium_return", "random_return",
+                    "d4rl_expert_return", "medium_replay_transitions"):
+            assert key in record
+        for level in ("medium", "expert"):
+            assert behaviour.policy_path(behaviour.POLICY_DIR, body, level).stat().st_size < 400_000
+        assert behaviour.replay_path(behaviour.POLICY_DIR, body).exists()
+
+
+def test_generated_tasks_resolve_with_the_locomotion_preset():
+    from rlpd_cli.envs.registry import get_task, task_names
+    from rlpd_cli.specs import resolve_agent
+
+    names = [n for n in task_names() if n.endswith("-gen")]
+    expected = {f"{b}-{lv}-gen" for b in behaviour.shipped_bodies() for lv in LEVELS} | {"hopper-expert-narrow-gen"}
+    assert set(names) == expected
+    assert {"hopper-medium-gen", "halfcheetah-medium-replay-gen"} <= set(names)
+    for name in names:
+        task = get_task(name)
+        body, level = name.split("-", 1)
+        record = behaviour.read_record(behaviour.POLICY_DIR, body)
+        assert task.preset == "locomotion" and task.embedded and task.horizon == 1000
+        assert task.dataset_options == ((f"rlpd/{body}/{level.removesuffix('-gen')}-v0",),)
+        assert (task.ref_min_score, task.ref_max_score) == (record["ref_min_score"], record["ref_max_score"])
+        agent = resolve_agent([{"preset": task.preset}])
+        assert (agent.num_min_qs, agent.backup_entropy, agent.num_layers) == (2, True, 2)
+    assert "d4rl" in get_task("hopper-medium").dataset  # D4RL's own names still mean D4RL's data
+
+
+@pytest.mark.parametrize("suite", ["locomotion-cpu.yaml", "narrow-cpu.yaml"])
+def test_new_suites_validate(suite):
+    result = rlpd("validate", str(SUITES / suite))
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_one_tiny_run_per_new_task_family_through_the_cli(tmp_path, store):
+    suite = tmp_path / "tiny.yaml"
+    suite.write_text(
+        "name: tiny-gen\nseeds: 1\n"
+        "budget: {steps: 120, start_training: 60, eval_every: 60, eval_episodes: 1, log_every: 60, "
+        "checkpoint_every: 1000}\n"
+        "agent: {hidden_dim: 16, ensemble_size: 2, utd: 1, batch_size: 32}\n"
+        "tasks: [hopper-medium-replay-gen, halfcheetah-medium-replay-gen, hopper-expert-narrow-gen]\n")
+    out = tmp_path / "out"
+    result = rlpd("run", str(suite), "--out", str(out), "--workers", "1", timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    from rlpd_cli.results import find_run_dirs
+
+    runs = {rd.read_spec().task.name: rd for rd in find_run_dirs(out)}
+    assert set(runs) == {"hopper-medium-replay-gen", "halfcheetah-medium-replay-gen", "hopper-expert-narrow-gen"}
+    for rd in runs.values():
+        assert rd.read_status()["state"] == "done"
+        assert rd.read_spec().agent.num_min_qs == 2  # the locomotion preset
+    narrow = _load("rlpd/hopper/expert-narrow-v0")
+    assert narrow.total_episodes == behaviour.NARROW_EPISODES
+
+
+def test_cli_train_behaviour_then_generate_for_your_own_env(tmp_path, store):
+    work, policies = tmp_path / "work", tmp_path / "policies"
+    trained = rlpd("data", "train-behaviour", "mycheetah", "--env", "HalfCheetah-v5", "--steps", "300",
+                   "--eval-every", "150", "--start-training", "300", "--work-dir", str(work),
+                   "--policies", str(policies), env={"COLUMNS": "200"})
+    assert trained.returncode == 0, trained.stdout + trained.stderr
+    assert "step      300/300" in trained.stdout and "expert return" in trained.stdout
+    assert (policies / "mycheetah.json").exists() and (policies / "mycheetah-expert.msgpack").exists()
+    generated = rlpd("data", "generate", "mycheetah", "--policies", str(policies), "--level", "expert",
+                     "--size", "200", env={"COLUMNS": "200"})
+    assert generated.returncode == 0, generated.stdout + generated.stderr
+    assert "rlpd/mycheetah/expert-v0" in generated.stdout and "200 transitions" in generated.stdout
+    _check_episodes(_load("rlpd/mycheetah/expert-v0"), 17, 6)
+
+
+def test_bad_behaviour_input_is_one_clear_error(tmp_path, store):
+    nobody = rlpd("data", "train-behaviour", "nobody", "--work-dir", str(tmp_path / "w"))
+    assert nobody.returncode != 0 and "no behaviour body named 'nobody'" in nobody.stderr
+    assert "--env" in nobody.stderr and "Traceback" not in nobody.stderr
+    missing = rlpd("data", "generate", "mybody", "--policies", str(tmp_path / "none"))
+    assert missing.returncode != 0 and "no behaviour policies for 'mybody'" in missing.stderr
+    assert "Traceback" not in missing.stderr
+    level = rlpd("data", "generate", "hopper", "--policies", str(behaviour.POLICY_DIR), "--level", "great")
+    assert level.returncode != 0 and "unknown level 'great'" in level.stderr
