@@ -254,7 +254,9 @@ def data_download(dataset_id: Annotated[str, typer.Argument(help="Minari dataset
 
 
 @data_app.command("import")
-def data_import(path: Annotated[Path, typer.Argument(help="A Minari dataset directory or a D4RL HDF5 file.")]):
+def data_import(path: Annotated[Path, typer.Argument(help=(
+        "A Minari dataset directory, a D4RL HDF5 file, or V-D4RL data (a root holding "
+        "main/<domain_task>/<level>/64px/*.npz, or one 64px folder)."))]):
     """Copy a dataset you already have into the store."""
     from rlpd_cli.data.store import import_dataset
 

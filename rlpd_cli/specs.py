@@ -32,7 +32,9 @@ DOMAIN_PRESETS: dict[str, dict[str, Any]] = {
     "locomotion": {"num_min_qs": 2, "backup_entropy": True, "num_layers": 2},
     "antmaze": {"num_min_qs": 1, "backup_entropy": False, "num_layers": 3},
     "adroit": {"num_min_qs": 2, "backup_entropy": False, "num_layers": 3},
-    "dmc_pixels": {"num_min_qs": 1, "backup_entropy": False, "num_layers": 2},
+    # + the reference pixel config (PIXELS.md): the D4PG conv encoder, E 10, UTD 1, initial alpha 0.1.
+    "dmc_pixels": {"num_min_qs": 1, "backup_entropy": False, "num_layers": 2, "encoder": "d4pg",
+                   "ensemble_size": 10, "utd": 1, "init_temperature": 0.1},
 }
 
 # Methods the paper compares, as nothing but named configs (Sec. 5, Figs. 1, 3, 10-11).
@@ -95,6 +97,10 @@ class AgentConfig(_Model):
     temp_lr: float = Field(3e-4, gt=0.0, le=1.0, description="Adam learning rate of the temperature.")
     init_temperature: float = Field(1.0, gt=0.0, le=100.0, description="Initial entropy temperature alpha.")
     target_entropy: float | None = Field(None, description="Target entropy; None means -dim(A)/2 (Table 1).")
+    # Pixels (rlpd_cli/agents/encoders.py). Added after run ids existed: left out of the run id at its default.
+    encoder: Literal["none", "d4pg"] = Field("none", description=(
+        "Observation encoder: 'none' (state vectors) or 'd4pg' (conv trunk shared by actor and critic, "
+        "trained by the critic only, random-shift augmentation; pixel tasks)."))
 
     @model_validator(mode="after")
     def _check(self) -> AgentConfig:
@@ -166,6 +172,10 @@ class TaskEntry(_Model):
     reward_bias: float = Field(0.0, description="See reward_scale. Never applied to evaluation returns.")
     agent: dict[str, Any] = Field(default_factory=dict, description="Agent overrides for this task only.")
     budget: dict[str, Any] = Field(default_factory=dict, description="Budget overrides for this task only.")
+    # Added after run ids existed: left out of the run id when unset.
+    pixels: bool | None = Field(None, description=(
+        "Observe 64x64 camera frames (stacked x3) instead of state; for `env: dmc:DOMAIN-TASK`. Unset: the "
+        "task's own (V-D4RL tasks: true; dm_control envs: false)."))
 
     @property
     def is_custom(self) -> bool:
@@ -252,13 +262,23 @@ class RunSpec(_Model):
         The suite and variant names are labels and are left out; a changed config is a new run.
         """
         payload = {
-            "task": self.task.model_dump(mode="json", exclude={"agent", "budget"}),
-            "agent": self.agent.model_dump(mode="json"),
+            "task": _dump_for_hash(self.task, exclude={"agent", "budget"}),
+            "agent": _dump_for_hash(self.agent),
             "budget": self.budget.model_dump(mode="json"),
             "seed": self.seed,
         }
         blob = json.dumps(payload, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+# Fields added after run ids existed, with the value every earlier run had. A field at that value is left out of
+# the hash, so adding it did not change any existing run id (tests/test_pixels.py pins two ids).
+HASH_ONLY_IF_SET: dict[str, Any] = {"encoder": "none", "pixels": None}
+
+
+def _dump_for_hash(model: BaseModel, exclude: set[str] | None = None) -> dict[str, Any]:
+    dump = model.model_dump(mode="json", exclude=exclude)
+    return {k: v for k, v in dump.items() if not (k in HASH_ONLY_IF_SET and v == HASH_ONLY_IF_SET[k])}
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -335,10 +355,38 @@ def check_suite(suite: Suite, path: Path, root: yaml.Node | None) -> None:
     for i, entry in enumerate(suite.tasks):
         for variant, fields in suite.variants.items():
             try:
-                resolve_agent([suite.agent, entry.agent], fields, suite.overrides.agent)
+                agent = resolve_agent([suite.agent, entry.agent], fields, suite.overrides.agent)
                 resolve_budget(suite, entry)
             except ValidationError as exc:
                 raise SuiteError(_resolve_error(exc, suite, i, variant, path, root), hint=_field_hint(exc)) from None
+            _check_encoder(agent, suite, i, variant, path, root)
+
+
+def _check_encoder(agent: AgentConfig, suite: Suite, i: int, variant: str, path: Path, root: yaml.Node | None) -> None:
+    """An encoder needs pixel observations and pixels need an encoder: either mismatch cannot train."""
+    from rlpd_cli.envs.registry import task_uses_pixels
+
+    entry = suite.tasks[i]
+    pixels = task_uses_pixels(entry)
+    if pixels == (agent.encoder != "none"):
+        return
+    field = "encoder" if _set_in_layers("encoder", suite, i, variant) else "preset"
+    where = _where(field, suite, i, variant, path, root)
+    if pixels:
+        message = f"agent.encoder (task {entry.name!r}, variant {variant!r}): pixel observations need an encoder"
+        hint = "set agent.encoder: d4pg (or preset: dmc_pixels)"
+    else:
+        message = (f"agent.encoder (task {entry.name!r}, variant {variant!r}): encoder {agent.encoder!r} needs pixel "
+                   f"observations, but this task observes state")
+        hint = "use encoder: none for state tasks, or pixels: true with env: dmc:DOMAIN-TASK"
+    if field == "preset" and not _set_in_layers("preset", suite, i, variant):
+        where = f"{path}{_line_of(root, ('tasks', i))}"
+    raise SuiteError(f"{where}: {message}", hint=hint)
+
+
+def _set_in_layers(field: str, suite: Suite, i: int, variant: str) -> bool:
+    entry = suite.tasks[i]
+    return any(field in layer for layer in (suite.overrides.agent, suite.variants[variant], entry.agent, suite.agent))
 
 
 def resolve_budget(suite: Suite, entry: TaskEntry) -> Budget:
@@ -352,20 +400,25 @@ def _resolve_error(exc: ValidationError, suite: Suite, task_index: int, variant:
     lines = []
     for err in exc.errors():
         field = str(err["loc"][0]) if err["loc"] else ""
-        if field in suite.overrides.agent or field in suite.overrides.budget:
-            where = f"--set {field}={suite.overrides.agent.get(field, suite.overrides.budget.get(field))}"
-        elif field in suite.variants[variant]:
-            where = f"{path}{_line_of(root, ('variants', variant, field))}"
-        elif field in entry.agent or field in entry.budget:
-            section = "agent" if field in entry.agent else "budget"
-            where = f"{path}{_line_of(root, ('tasks', task_index, section, field))}"
-        elif field in suite.agent:
-            where = f"{path}{_line_of(root, ('agent', field))}"
-        else:
-            where = f"{path}{_line_of(root, ('variants', variant))}"
+        where = _where(field, suite, task_index, variant, path, root)
         label = f"agent.{field}" if field else "agent"
         lines.append(f"{where}: {label} (task {entry.name!r}, variant {variant!r}): {_error_text(err)}")
     return "\n".join(lines)
+
+
+def _where(field: str, suite: Suite, task_index: int, variant: str, path: Path, root: yaml.Node | None) -> str:
+    """'file:line' (or '--set ...') of the layer that set an agent/budget field."""
+    entry = suite.tasks[task_index]
+    if field in suite.overrides.agent or field in suite.overrides.budget:
+        return f"--set {field}={suite.overrides.agent.get(field, suite.overrides.budget.get(field))}"
+    if field in suite.variants[variant]:
+        return f"{path}{_line_of(root, ('variants', variant, field))}"
+    if field in entry.agent or field in entry.budget:
+        section = "agent" if field in entry.agent else "budget"
+        return f"{path}{_line_of(root, ('tasks', task_index, section, field))}"
+    if field in suite.agent:
+        return f"{path}{_line_of(root, ('agent', field))}"
+    return f"{path}{_line_of(root, ('variants', variant))}"
 
 
 def _format_errors(exc: ValidationError, path: Path, root: yaml.Node | None,

@@ -272,7 +272,9 @@ def _write_cache(root: Path, key: str, raw: RawEpisodes) -> None:
     tmp = root.parent / f".{root.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}"
     tmp.mkdir()
     try:
-        np.save(tmp / "observations.npy", np.ascontiguousarray(raw.observations, np.float32))
+        # Pixel frames stay uint8 (12,288 B per 64x64x3 frame); state observations are float32.
+        obs_dtype = np.uint8 if raw.observations.dtype == np.uint8 else np.float32
+        np.save(tmp / "observations.npy", np.ascontiguousarray(raw.observations, obs_dtype))
         np.save(tmp / "actions.npy", np.ascontiguousarray(raw.actions, np.float32))
         np.save(tmp / "rewards.npy", np.asarray(raw.rewards, np.float32))
         np.save(tmp / "terminals.npy", np.asarray(raw.terminals, bool))

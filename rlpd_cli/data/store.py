@@ -5,7 +5,9 @@ A dataset reference (what a task or a suite's `dataset:` names) is one of:
   `~/.minari/datasets`), the layout minari itself uses (`<id>/data/{main_data.hdf5, metadata.json}`);
 - `d4rl/<name>`, a D4RL HDF5 file `<name>.hdf5` searched in `$D4RL_DATASET_DIR`, then
   `<minari root>/d4rl/` (where `rlpd data import FILE.hdf5` puts it), then `~/.d4rl/datasets`;
-- a path to a Minari dataset directory or to a D4RL-layout `.hdf5` file.
+- `vd4rl/<domain_task>/<level>`, a V-D4RL 64px folder of npz episodes in `$VD4RL_DIR/main/...` or in
+  `<minari root>/vd4rl/main/...` (where `rlpd data import DIR` puts it); see vd4rl.py;
+- a path to a Minari dataset directory, to a D4RL-layout `.hdf5` file, or to a folder of V-D4RL npz episodes.
 The embedded datasets (`rlpd/pointmaze-*`) are Minari datasets that `generate_dataset` writes with minari's
 own API on first use; nothing else is ever fetched implicitly.
 """
@@ -23,6 +25,15 @@ from pathlib import Path
 from rlpd_cli.data.generate import EMBEDDED, find_embedded, write_embedded
 from rlpd_cli.data.offline import RawEpisodes, cached_episodes, concat_episodes
 from rlpd_cli.data.sources import minari_data_path, read_d4rl_hdf5, read_minari
+from rlpd_cli.data.vd4rl import (
+    episode_files,
+    find_64px_folders,
+    import_vd4rl,
+    is_vd4rl_ref,
+    read_vd4rl_dir,
+    resolve_vd4rl,
+    where_looked_vd4rl,
+)
 from rlpd_cli.errors import DatasetError
 
 HDF5_SUFFIXES = (".hdf5", ".h5")
@@ -50,9 +61,11 @@ def resolve(ref: str) -> Path | None:
     """The local file/dir holding `ref`, or None when it is not on this machine."""
     if is_path_ref(ref):
         path = Path(ref).expanduser()
-        if path.is_file() or (path.is_dir() and minari_data_path(path) is not None):
+        if path.is_file() or (path.is_dir() and (minari_data_path(path) is not None or episode_files(path))):
             return path
         return None
+    if is_vd4rl_ref(ref):
+        return resolve_vd4rl(ref, datasets_root())
     if ref.startswith("d4rl/"):
         stem = ref.split("/", 1)[1]
         for d in d4rl_dirs():
@@ -67,6 +80,8 @@ def resolve(ref: str) -> Path | None:
 def where_looked(ref: str) -> str:
     if is_path_ref(ref):
         return str(Path(ref).expanduser())
+    if is_vd4rl_ref(ref):
+        return where_looked_vd4rl(ref, datasets_root())
     if ref.startswith("d4rl/"):
         stem = ref.split("/", 1)[1]
         return ", ".join(str(d / f"{stem}.hdf5") for d in d4rl_dirs()) + " (D4RL_DATASET_DIR)"
@@ -78,6 +93,9 @@ def fetch_command(ref: str) -> str:
     emb = find_embedded(ref)
     if emb is not None:
         return f"`rlpd data generate {emb.task}`"
+    if is_vd4rl_ref(ref):
+        return ("`export VD4RL_DIR=/path/to/vd4rl` (the download holding main/<domain_task>/<level>/64px/*.npz), "
+                "or `rlpd data import /path/to/vd4rl`")
     if ref.startswith("d4rl/"):
         stem = ref.split("/", 1)[1]
         return (f"put the original D4RL file {stem}.hdf5 into $D4RL_DATASET_DIR, or "
@@ -105,6 +123,8 @@ def missing_error(refs: Sequence[str], label: str, alternatives: Sequence[Sequen
 def _read_one(path: Path, label: str) -> RawEpisodes:
     if path.is_file():
         return read_d4rl_hdf5(path, label)
+    if episode_files(path):
+        return read_vd4rl_dir(path, label)
     return read_minari(path, label)
 
 
@@ -237,11 +257,14 @@ def download_dataset(dataset_id: str) -> Path:
 
 
 def import_dataset(path: str, dataset_id: str | None = None) -> str:
-    """Copy a Minari dataset dir (its id from metadata.json) or a D4RL HDF5 file (id `d4rl/<stem>`) into the
-    store. Returns the id. The source is read once first, so a corrupt file fails here, not in a run."""
+    """Copy a Minari dataset dir (its id from metadata.json), a D4RL HDF5 file (id `d4rl/<stem>`) or V-D4RL
+    64px folders (ids `vd4rl/<domain_task>/<level>`, comma-separated) into the store. Returns the id(s).
+    The source is read once first, so a corrupt file fails here, not in a run."""
     src = Path(path).expanduser()
     if not src.exists():
         raise DatasetError(f"{src}: no such file or directory", hint="give a Minari dataset directory or a .hdf5 file")
+    if src.is_dir() and minari_data_path(src) is None and find_64px_folders(src):
+        return ", ".join(import_vd4rl(src, datasets_root()))
     if src.is_file():
         if src.suffix not in HDF5_SUFFIXES:
             raise DatasetError(f"{src}: not a .hdf5 file or a Minari dataset directory")
@@ -255,8 +278,9 @@ def import_dataset(path: str, dataset_id: str | None = None) -> str:
         return dataset_id
     data = minari_data_path(src)
     if data is None:
-        raise DatasetError(f"{src}: not a Minari dataset (no data/metadata.json)",
-                           hint="a Minari dataset directory holds data/main_data.hdf5 and data/metadata.json")
+        raise DatasetError(f"{src}: not a Minari dataset (no data/metadata.json) nor V-D4RL data",
+                           hint="a Minari dataset directory holds data/main_data.hdf5 and data/metadata.json; "
+                                "V-D4RL: a folder with main/<domain_task>/<level>/64px/*.npz")
     meta = json.loads((data / "metadata.json").read_text())
     read_minari(data.parent, str(src))  # validates
     dataset_id = dataset_id or meta["dataset_id"]

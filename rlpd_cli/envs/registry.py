@@ -30,6 +30,14 @@ PointMaze (embedded, generated, never downloaded; rlpd_cli/data/generate.py): `P
   800 (gymnasium-robotics' own). Score = % of evaluation episodes reaching the goal. Training reward r - 1.
   pointmaze-{umaze,medium,large}: broad data (random start/goal cells); pointmaze-{umaze,medium}-expert:
   narrow data (20 / 30 noisy expert episodes on the evaluation start/goal).
+V-D4RL (paper Sec. 5 "Does RLPD transfer to pixels?", Lu et al. 2022): vd4rl-{walker-walk,cheetah-run,
+  humanoid-walk}-{random,medium-replay,medium,medium-expert,expert}; env: dm_control from pixels
+  (rlpd_cli/envs/dmc.py: 64x64 camera 0, action repeat 2, 3 frames stacked, 500 agent steps, truncation);
+  data: the real V-D4RL 64px npz episodes `vd4rl/<domain_task>/<level>`, found under $VD4RL_DIR/main/... or
+  imported with `rlpd data import DIR` (rlpd_cli/data/vd4rl.py). Score = return / 10 (the paper's footnote:
+  DMC returns are at most 1000). Preset dmc_pixels (Table 2 + the reference pixel config).
+dm_control by name: `env: dmc:DOMAIN-TASK` (e.g. dmc:cartpole-swingup) with `pixels: true|false` in the
+  task entry; state obs = the suite's observations flattened, pixels as for V-D4RL; horizon 500 agent steps.
 Custom: any gymnasium env id + a Minari id / Minari dir / D4RL-style HDF5; score normalized by the given
   reference scores (NaN without), r' = reward_scale * r + reward_bias.
 """
@@ -82,13 +90,30 @@ _POINTMAZE_ENV = {"umaze": "PointMaze_UMaze-v3", "medium": "PointMaze_Medium-v3"
 _POINTMAZE_HORIZON = {"umaze": 300, "medium": 600, "large": 800}
 
 
+VD4RL_ENVS = {"walker-walk": "walker_walk", "cheetah-run": "cheetah_run", "humanoid-walk": "humanoid_walk"}
+VD4RL_LEVELS = {"random": "random", "medium-replay": "medium_replay", "medium": "medium",
+                "medium-expert": "medium_expert", "expert": "expert"}
+DMC_HORIZON = 500  # every dm_control suite task: 1000 control steps at action repeat 2
+
+
+def _vd4rl_names() -> list[str]:
+    return [f"vd4rl-{env}-{level}" for env in VD4RL_ENVS for level in VD4RL_LEVELS]
+
+
+def task_uses_pixels(entry: TaskEntry) -> bool:
+    """Whether a suite's task entry trains from pixels (cheap: no env is built)."""
+    if entry.pixels is not None:
+        return entry.pixels
+    return not entry.is_custom and entry.name in _vd4rl_names()
+
+
 def _locomotion_names() -> list[str]:
     return [f"{env}-{ds}" for env in LOCOMOTION_ENVS for ds in LOCOMOTION_DATASETS]
 
 
 def task_names() -> list[str]:
     """Every registered task name (cheap: no heavy imports)."""
-    return [*ANTMAZE_TASKS, *ADROIT_TASKS, *_locomotion_names(), *POINTMAZE_TASKS]
+    return [*ANTMAZE_TASKS, *ADROIT_TASKS, *_locomotion_names(), *POINTMAZE_TASKS, *_vd4rl_names()]
 
 
 def _registered(name: str) -> Task:
@@ -133,6 +158,13 @@ def _registered(name: str) -> Task:
             horizon=_POINTMAZE_HORIZON[maze], env_kwargs=kwargs, dataset_options=((dataset_id,),),
             score="success", ref_min_score=0.0, ref_max_score=1.0, reward_bias=-1.0, embedded=True,
             notes="embedded: generated on first use")
+    if name in _vd4rl_names():
+        env, level = next((e, lv) for e in VD4RL_ENVS for lv in VD4RL_LEVELS if name == f"vd4rl-{e}-{lv}")
+        return Task(
+            name=name, domain="vd4rl", preset="dmc_pixels", env_id=f"dmc:{env}", horizon=DMC_HORIZON, pixels=True,
+            dataset_options=((f"vd4rl/{VD4RL_ENVS[env]}/{VD4RL_LEVELS[level]}",),), score="return",
+            ref_min_score=0.0, ref_max_score=1000.0,
+            notes="pixels 64x64x3 stacked x3; V-D4RL npz from $VD4RL_DIR or `rlpd data import`")
     close = difflib.get_close_matches(name, task_names(), n=3, cutoff=0.5)
     hint = (f"did you mean {', '.join(close)}?" if close else "run `rlpd tasks` to list them") + \
         " (or give `env:` and `dataset:` for your own task)"
@@ -147,6 +179,11 @@ def _custom(entry: TaskEntry) -> Task:
 
     kwargs: dict[str, Any] = dict(entry.env_kwargs)
     horizon = kwargs.pop("max_episode_steps", None)
+    if entry.env.startswith("dmc:"):
+        horizon = DMC_HORIZON  # the suite's own time limit; max_episode_steps is not used for dm_control
+    elif entry.pixels:
+        raise TaskError(f"task {entry.name}: pixels: true needs a dm_control env",
+                        hint="use env: dmc:DOMAIN-TASK (e.g. dmc:cartpole-swingup), or pixels: false")
     if horizon is None:
         register_envs()
         try:
@@ -158,7 +195,7 @@ def _custom(entry: TaskEntry) -> Task:
         name=entry.name, domain="custom", preset=None, env_id=entry.env, horizon=int(horizon or 1000),
         env_kwargs=kwargs, dataset_options=((entry.dataset,),) if entry.dataset else (),
         score="return", ref_min_score=entry.ref_min_score, ref_max_score=entry.ref_max_score,
-        reward_scale=entry.reward_scale, reward_bias=entry.reward_bias)
+        reward_scale=entry.reward_scale, reward_bias=entry.reward_bias, pixels=bool(entry.pixels))
 
 
 def get_task(entry: TaskEntry | str) -> Task:
@@ -179,6 +216,8 @@ def get_task(entry: TaskEntry | str) -> Task:
     if entry.dataset:
         changes["dataset_options"] = ((entry.dataset,),)
         changes["embedded"] = False
+    if entry.pixels is not None and entry.pixels != task.pixels:
+        changes["pixels"] = entry.pixels
     if entry.env_kwargs:
         changes["env_kwargs"] = {**task.env_kwargs, **entry.env_kwargs}
     if entry.ref_min_score is not None:
@@ -208,6 +247,7 @@ def list_tasks() -> list[dict]:
         rows.append({
             "name": name, "domain": task.domain, "dataset": task.dataset, "available": task.dataset_available,
             "preset": task.preset, "horizon": task.horizon, "env": task.env_id, "embedded": task.embedded,
+            "pixels": task.pixels,
             "notes": task.notes,
         })
     return rows

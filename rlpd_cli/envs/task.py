@@ -27,7 +27,7 @@ class Task:
     """One task. Scores are on a 0-100 scale; see `evaluate`."""
 
     name: str
-    domain: str  # antmaze | adroit | locomotion | pointmaze | custom
+    domain: str  # antmaze | adroit | locomotion | pointmaze | vd4rl | custom
     preset: str | None  # a key of specs.DOMAIN_PRESETS, or None
     env_id: str
     horizon: int
@@ -51,6 +51,8 @@ class Task:
     # Binary Adroit: the env reward (and the dataset reward) is info['success'] as 0/1.
     success_reward: bool = False
     embedded: bool = False
+    # Pixel observations (dm_control envs, `env_id` "dmc:DOMAIN-TASK"): uint8 [64, 64, 9]; see envs/dmc.py.
+    pixels: bool = False
     notes: str = ""
     _cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
@@ -118,6 +120,8 @@ class Task:
             raise self._missing()
         label = f"task {self.name} ({' + '.join(refs)})"
         raw = load_raw(refs, label)
+        if self.pixels:
+            return self._pixel_dataset(raw, refs)
         self._check_shapes(raw, refs)
         actions = raw.actions
         low, high = self._cache["action_bounds"]
@@ -127,6 +131,21 @@ class Task:
         raw = type(raw)(raw.observations, actions, raw.rewards, raw.terminals, raw.episode_lengths, raw.success)
         return OfflineData.from_raw(raw, reward_fn=self.train_reward, use_success=self.success_reward,
                                     source=" + ".join(refs))
+
+    def _pixel_dataset(self, raw, refs):
+        """V-D4RL frames (stored once, stacked by index at sampling time) with their actions and rewards."""
+        from rlpd_cli.data.pixels import PixelOfflineData
+
+        frame = tuple(raw.observations.shape[1:])
+        want = self.obs_shape[:-1] + (3,)
+        if frame != want or raw.actions.shape[1] != self.act_dim:
+            raise DatasetError(
+                f"task {self.name}: dataset {' + '.join(refs)} has frames {frame} and actions of dim "
+                f"{raw.actions.shape[1]}, but env {self.env_id} gives frames {want} and {self.act_dim}",
+                hint="V-D4RL's 64px folders match the dm_control env of the same domain and task")
+        return PixelOfflineData(raw.observations, raw.actions, raw.rewards, raw.terminals, raw.episode_lengths,
+                                frame_stack=self.obs_shape[-1] // 3, reward_fn=self.train_reward,
+                                source=" + ".join(refs))
 
     def _check_shapes(self, raw, refs) -> None:
         obs_dim, act_dim = self.obs_dim, self.act_dim
@@ -172,6 +191,8 @@ class Task:
         """
         from rlpd_cli.envs.wrappers import SuccessReward, make_quiet, standard_env
 
+        if self.env_id.startswith("dmc:"):
+            return self._make_dmc_env(seed)
         env_id, kwargs = self._env_spec()
         env = make_quiet(env_id, max_episode_steps=self.horizon, **kwargs)
         if "action_bounds" not in self._cache:
@@ -184,17 +205,35 @@ class Task:
         env.action_space.seed(int(seed))
         return env
 
+    def _make_dmc_env(self, seed: int):
+        """dm_control (envs/dmc.py): its own time limit, actions already in [-1, 1], obs flat or pixels."""
+        from rlpd_cli.envs.dmc import make_dmc_env
+
+        env = make_dmc_env(self.env_id.removeprefix("dmc:"), pixels=self.pixels, **self.env_kwargs)
+        # V-D4RL actions are in [-1, 1] already (the env's own rescaling is to the spec).
+        self._cache.setdefault("action_bounds", (np.full(env.action_space.shape, -1.0),
+                                                 np.full(env.action_space.shape, 1.0)))
+        env.reset(seed=int(seed))
+        env.action_space.seed(int(seed))
+        return env
+
     def _probe(self) -> None:
-        if "obs_dim" not in self._cache:
+        if "obs_shape" not in self._cache:
             env = self.make_env(0)
-            self._cache["obs_dim"] = int(env.observation_space.shape[0])
+            self._cache["obs_shape"] = tuple(int(d) for d in env.observation_space.shape)
             self._cache["act_dim"] = int(env.action_space.shape[0])
             env.close()
 
     @property
-    def obs_dim(self) -> int:
+    def obs_shape(self) -> tuple[int, ...]:
+        """(obs_dim,) for state tasks; (H, W, 3 * frames) for pixel tasks."""
         self._probe()
-        return self._cache["obs_dim"]
+        return self._cache["obs_shape"]
+
+    @property
+    def obs_dim(self) -> int:
+        """Features of a state observation (for pixel tasks: H * W * 3 * frames)."""
+        return int(np.prod(self.obs_shape))
 
     @property
     def act_dim(self) -> int:

@@ -1,0 +1,323 @@
+"""Pixels: the dm_control env, V-D4RL loading, frames stored once, the encoder agent, run-id stability."""
+
+from __future__ import annotations
+
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rlpd_cli.data import MixedSampler
+from rlpd_cli.data.pixels import PixelOfflineData, PixelReplayBuffer, stack_frames
+from rlpd_cli.errors import DatasetError
+
+
+def write_vd4rl_episode(folder: Path, length: int, act_dim: int, first_id: int, size: int = 8,
+                        stamp: str = "20220101T000000") -> Path:
+    """One episode in V-D4RL's exact 64px format (row 0 = reset; row i = action at i-1, reward on arriving at i).
+
+    Frame i of the episode is filled with the value (first_id + i) % 256, so a frame's origin is readable.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    n = length + 1
+    image = np.zeros((n, size, size, 3), np.uint8)
+    image[:] = ((first_id + np.arange(n)) % 256).astype(np.uint8)[:, None, None, None]
+    action = np.zeros((n, act_dim), np.float32)
+    action[1:] = np.linspace(-1, 1, length * act_dim).reshape(length, act_dim)
+    reward = np.zeros(n, np.float32)
+    reward[1:] = first_id + np.arange(1, n)  # reward i = id of the frame it arrives at
+    path = folder / f"{stamp}-{uuid.uuid4().hex}-{n}.npz"
+    np.savez_compressed(path, image=image, action=action, reward=reward, discount=np.ones(n, np.float32),
+                        is_first=np.arange(n) == 0, is_last=np.arange(n) == length,
+                        is_terminal=np.zeros(n, bool))
+    return path
+
+
+def vd4rl_root(tmp_path: Path, lengths=(5, 4), act_dim=2, size=8) -> Path:
+    root = tmp_path / "vd4rl"
+    folder = root / "main" / "walker_walk" / "medium" / "64px"
+    first = 0
+    for k, length in enumerate(lengths):
+        write_vd4rl_episode(folder, length, act_dim, first, size, stamp=f"2022010{k + 1}T000000")
+        first += length + 1
+    return root
+
+
+def naive_stacks(frame_values: list[list[int]], stack: int = 3) -> list[tuple[list[int], list[int]]]:
+    """Reference: per episode of frame values v_0..v_T, transition i's obs/next stacks (clamped at the start)."""
+    out = []
+    for values in frame_values:
+        for i in range(1, len(values)):
+            obs = [values[max(i - 1 - k, 0)] for k in reversed(range(stack))]
+            nxt = [values[max(i - k, 0)] for k in reversed(range(stack))]
+            out.append((obs, nxt))
+    return out
+
+
+def stack_values(obs: np.ndarray) -> list[int]:
+    """The per-frame fill values of a [H, W, 3·S] stack."""
+    return [int(obs[0, 0, 3 * k]) for k in range(obs.shape[-1] // 3)]
+
+
+def pairs(batch: dict[str, np.ndarray]) -> list[tuple[list[int], list[int]]]:
+    return [(stack_values(o), stack_values(n))
+            for o, n in zip(batch["observations"], batch["next_observations"], strict=True)]
+
+
+# ---------------------------------------------------------------------------------------------------------
+# V-D4RL loader
+# ---------------------------------------------------------------------------------------------------------
+
+def test_vd4rl_loader_respects_episode_boundaries(tmp_path, store):
+    from rlpd_cli.data.store import load_raw
+
+    root = vd4rl_root(tmp_path, lengths=(5, 4))
+    raw = load_raw([str(root / "main" / "walker_walk" / "medium" / "64px")], "test")
+    assert raw.observations.dtype == np.uint8 and raw.observations.shape == (5 + 1 + 4 + 1, 8, 8, 3)
+    data = PixelOfflineData(raw.observations, raw.actions, raw.rewards, raw.terminals, raw.episode_lengths)
+    assert data.size == 9 and data.obs_shape == (8, 8, 9)
+    batch = data.gather(np.arange(data.size))
+    expected = naive_stacks([list(range(0, 6)), list(range(6, 11))])
+    got = pairs(batch)
+    assert got == expected
+    # The first transition of episode 2 starts a new stack: its frames are all episode 2's first frame.
+    assert got[5] == ([6, 6, 6], [6, 6, 7])
+    # Row i's action and reward belong to the transition arriving at frame i.
+    assert np.allclose(batch["rewards"], [n[-1] for _, n in expected])
+    assert batch["masks"].tolist() == [1.0] * 9
+
+
+def test_vd4rl_refs_resolve_from_env_and_import(tmp_path, store, monkeypatch):
+    from rlpd_cli.data.store import import_dataset, load_raw, resolve
+
+    root = vd4rl_root(tmp_path)
+    assert resolve("vd4rl/walker_walk/medium") is None
+    monkeypatch.setenv("VD4RL_DIR", str(root))
+    assert resolve("vd4rl/walker_walk/medium") == root / "main" / "walker_walk" / "medium" / "64px"
+    monkeypatch.delenv("VD4RL_DIR")
+    assert import_dataset(str(root)) == "vd4rl/walker_walk/medium"
+    assert resolve("vd4rl/walker_walk/medium") is not None
+    assert load_raw(["vd4rl/walker_walk/medium"], "t").size == 9
+
+
+def test_vd4rl_malformed_episode_is_a_dataset_error(tmp_path, store):
+    from rlpd_cli.data.store import import_dataset
+
+    folder = tmp_path / "bad" / "main" / "walker_walk" / "expert" / "64px"
+    folder.mkdir(parents=True)
+    np.savez(folder / "x-1.npz", image=np.zeros((3, 8, 8, 3), np.uint8), action=np.zeros((3, 2)))
+    with pytest.raises(DatasetError, match="missing reward"):
+        import_dataset(str(tmp_path / "bad"))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Online buffer: frames once, stacks by index
+# ---------------------------------------------------------------------------------------------------------
+
+def _episode_obs(values: list[int], size: int = 4, stack: int = 3) -> list[np.ndarray]:
+    """What the env returns: stacks of frames with the given fill values (reset fills with the first)."""
+    frames = [np.full((size, size, 3), v, np.uint8) for v in values]
+    out, window = [], [frames[0]] * stack
+    out.append(np.concatenate(window, -1))
+    for f in frames[1:]:
+        window = [*window[1:], f]
+        out.append(np.concatenate(window, -1))
+    return out
+
+
+def test_pixel_buffer_stores_each_frame_once_and_matches_naive_stacks():
+    episodes = [list(range(10, 17)), list(range(30, 34)), list(range(50, 56))]
+    buf = PixelReplayBuffer((4, 4, 9), act_dim=1, capacity=100, horizon=6)
+    for values in episodes:
+        obs_seq = _episode_obs(values)
+        for t in range(len(values) - 1):
+            buf.insert(obs_seq[t], np.zeros(1), float(values[t + 1]), 1.0, obs_seq[t + 1])
+    n_transitions = sum(len(v) - 1 for v in episodes)
+    assert buf.size == n_transitions
+    assert buf._frames_written == sum(len(v) for v in episodes)  # every frame once (the reset frame too)
+    batch = buf.gather(np.arange(buf.size))
+    got = pairs(batch)
+    assert got == naive_stacks(episodes)
+
+
+def test_pixel_buffer_ring_evicts_transitions_whose_frames_are_gone():
+    buf = PixelReplayBuffer((4, 4, 9), act_dim=1, capacity=5, horizon=5)  # 5 + 1 + 6 = 12 frames
+    values = list(range(0, 40))
+    obs_seq = _episode_obs(values)
+    for t in range(len(values) - 1):
+        buf.insert(obs_seq[t], np.zeros(1), 0.0, 1.0, obs_seq[t + 1])
+    assert buf.size == 5
+    batch = buf.gather(np.arange(buf.size))
+    got = pairs(batch)
+    assert got == naive_stacks([values])[-5:]
+
+
+def test_pixel_buffer_save_load_roundtrip(tmp_path):
+    buf = PixelReplayBuffer((4, 4, 9), act_dim=2, capacity=20, horizon=5)
+    obs_seq = _episode_obs(list(range(8)))
+    for t in range(5):
+        buf.insert(obs_seq[t], np.full(2, t, np.float32), float(t), 1.0, obs_seq[t + 1])
+    buf.save(tmp_path / "b.npz")
+    again = PixelReplayBuffer.load(tmp_path / "b.npz")
+    for t in range(5, 7):  # continues the episode after loading: only the newest frame is written
+        for b in (buf, again):
+            b.insert(obs_seq[t], np.zeros(2, np.float32), 0.0, 1.0, obs_seq[t + 1])
+    assert again._frames_written == buf._frames_written
+    for key, value in buf.gather(np.arange(buf.size)).items():
+        assert np.array_equal(value, again.gather(np.arange(again.size))[key])
+
+
+def test_mixed_sampler_serves_pixel_buffers_and_offline_data(tmp_path, store):
+    from rlpd_cli.data.store import load_raw
+
+    raw = load_raw([str(vd4rl_root(tmp_path) / "main" / "walker_walk" / "medium" / "64px")], "t")
+    offline = PixelOfflineData(raw.observations, raw.actions, raw.rewards, raw.terminals, raw.episode_lengths)
+    online = PixelReplayBuffer((8, 8, 9), act_dim=2, capacity=10)
+    obs_seq = _episode_obs(list(range(200, 206)), size=8)
+    for t in range(5):
+        online.insert(obs_seq[t], np.zeros(2), 0.0, 1.0, obs_seq[t + 1])
+    batch = MixedSampler(online, offline, 8, 4).sample(np.random.default_rng(0), utd=2)
+    assert batch["observations"].shape == (2, 8, 8, 8, 9) and batch["observations"].dtype == np.uint8
+    assert (batch["observations"][:, :4] >= 200).all() and (batch["observations"][:, 4:] < 200).all()
+
+
+def test_stack_frames_is_oldest_first_along_channels():
+    frames = np.stack([np.full((2, 2, 3), v, np.uint8) for v in (1, 2, 3)])
+    assert stack_values(stack_frames(frames)) == [1, 2, 3]
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The dm_control env
+# ---------------------------------------------------------------------------------------------------------
+
+def test_dmc_pixel_env_shapes_dtype_and_reset_stack():
+    from rlpd_cli.envs.dmc import make_dmc_env
+
+    env = make_dmc_env("cartpole-swingup", pixels=True)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (64, 64, 9) and obs.dtype == np.uint8 and env.observation_space.contains(obs)
+    assert np.array_equal(obs[..., :3], obs[..., 3:6]) and np.array_equal(obs[..., :3], obs[..., 6:])
+    assert obs.std() > 0  # a rendered scene, not a blank buffer
+    nxt, *_ = env.step(np.ones(1, np.float32))
+    assert np.array_equal(nxt[..., :6], obs[..., 3:])  # the stack shifted by one frame
+    again, _ = env.reset(seed=0)
+    assert np.array_equal(again, obs)  # seeded resets render the same scene
+    env.close()
+
+
+def test_dmc_state_env_sums_rewards_over_the_action_repeat_and_truncates_at_500():
+    from dm_control import suite
+
+    from rlpd_cli.envs.dmc import make_dmc_env
+
+    env = make_dmc_env("cartpole-swingup", pixels=False)
+    obs, _ = env.reset(seed=3)
+    assert obs.dtype == np.float32 and obs.shape == env.observation_space.shape == (5,)
+    raw = suite.load("cartpole", "swingup", task_kwargs={"random": np.random.RandomState(3)})
+    raw.reset()
+    rng = np.random.default_rng(0)
+    steps, truncated, terminated = 0, False, False
+    while not (terminated or truncated):
+        action = rng.uniform(-1, 1, 1).astype(np.float32)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        expected = sum(raw.step(action).reward for _ in range(2))
+        assert reward == pytest.approx(expected)
+        steps += 1
+    assert steps == 500 and truncated and not terminated
+    env.close()
+
+
+def test_dmc_names_and_unknown_task():
+    from rlpd_cli.envs.dmc import parse_dmc_name
+    from rlpd_cli.errors import TaskError
+
+    assert parse_dmc_name("ball-in-cup-catch") == ("ball_in_cup", "catch")
+    assert parse_dmc_name("cartpole-swingup_sparse") == ("cartpole", "swingup_sparse")
+    with pytest.raises(TaskError, match="unknown dm_control task"):
+        parse_dmc_name("walker-fly")
+
+
+def test_no_gl_backend_is_one_clear_error():
+    import subprocess
+    import sys
+
+    code = ("from rlpd_cli.envs.dmc import make_dmc_env\nfrom rlpd_cli.errors import RlpdError\n"
+            "try:\n    make_dmc_env('cartpole-swingup', pixels=True).reset(seed=0)\n"
+            "except RlpdError as e:\n    print('ERR', e)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         env={**__import__("os").environ, "MUJOCO_GL": "no-such-backend"})
+    assert "ERR cannot render dm_control pixels with MUJOCO_GL='no-such-backend'" in out.stdout, out.stderr
+    assert "hint:" in out.stdout
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Tasks, specs and run ids
+# ---------------------------------------------------------------------------------------------------------
+
+def test_vd4rl_grid_is_registered_with_score_return_over_10():
+    from rlpd_cli.envs.registry import get_task, task_names
+
+    names = [n for n in task_names() if n.startswith("vd4rl-")]
+    assert len(names) == 15 and "vd4rl-humanoid-walk-medium-replay" in names
+    task = get_task("vd4rl-cheetah-run-expert")
+    assert task.pixels and task.preset == "dmc_pixels" and task.horizon == 500
+    assert task.dataset_refs == ("vd4rl/cheetah_run/expert",)
+    assert task.normalize(730.0) == pytest.approx(73.0)
+
+
+def test_existing_run_ids_are_unchanged_by_the_pixel_fields():
+    from rlpd_cli.specs import AgentConfig, Budget, RunSpec, TaskEntry
+
+    # Computed before `encoder` and `pixels` existed (commit eeb221f).
+    spec = RunSpec(suite="x", task=TaskEntry(name="halfcheetah-medium"), variant="rlpd", seed=0,
+                   agent=AgentConfig(), budget=Budget())
+    assert spec.run_id == "2dc383cdecde"
+    custom = RunSpec(suite="x", task=TaskEntry(name="c", env="Pendulum-v1", dataset="/tmp/x.hdf5"), variant="v",
+                     seed=3, agent=AgentConfig(utd=1, ensemble_size=2, preset="locomotion"),
+                     budget=Budget(steps=1000))
+    assert custom.run_id == "b026cb421d36"
+    pixel = RunSpec(suite="x", task=TaskEntry(name="c", env="dmc:cartpole-swingup", pixels=True), variant="v",
+                    seed=3, agent=AgentConfig(encoder="d4pg"), budget=Budget(steps=1000))
+    state = pixel.model_copy(update={"task": TaskEntry(name="c", env="dmc:cartpole-swingup", pixels=False)})
+    assert len({pixel.run_id, state.run_id, pixel.model_copy(update={"agent": AgentConfig()}).run_id}) == 3
+
+
+SUITE = """\
+name: px
+seeds: 1
+agent:
+  offline_ratio: 0
+tasks:
+  - name: cart
+    env: dmc:cartpole-swingup
+    pixels: {pixels}
+variants:
+  rlpd:
+    encoder: {encoder}
+"""
+
+
+@pytest.mark.parametrize("pixels,encoder,message", [
+    ("false", "d4pg", "encoder 'd4pg' needs pixel observations"),
+    ("true", "none", "pixel observations need an encoder"),
+])
+def test_encoder_and_pixels_mismatch_is_a_file_line_error(tmp_path, pixels, encoder, message):
+    from rlpd_cli.errors import SuiteError
+    from rlpd_cli.specs import load_suite
+
+    path = tmp_path / "s.yaml"
+    path.write_text(SUITE.format(pixels=pixels, encoder=encoder))
+    with pytest.raises(SuiteError, match=message) as err:
+        load_suite(path)
+    assert str(err.value).startswith(f"{path}:11:")  # the variant's `encoder:` line
+    path.write_text(SUITE.format(pixels=pixels, encoder="d4pg" if pixels == "true" else "none"))
+    load_suite(path)
+
+
+def test_dmc_pixels_preset_is_the_papers_pixel_config():
+    from rlpd_cli.specs import resolve_agent
+
+    cfg = resolve_agent([{"preset": "dmc_pixels"}])
+    assert (cfg.encoder, cfg.ensemble_size, cfg.num_min_qs, cfg.utd, cfg.init_temperature) == ("d4pg", 10, 1, 1, 0.1)
+    assert (cfg.backup_entropy, cfg.num_layers, cfg.batch_size, cfg.offline_batch_size) == (False, 2, 256, 128)
