@@ -321,3 +321,112 @@ def test_dmc_pixels_preset_is_the_papers_pixel_config():
     cfg = resolve_agent([{"preset": "dmc_pixels"}])
     assert (cfg.encoder, cfg.ensemble_size, cfg.num_min_qs, cfg.utd, cfg.init_temperature) == ("d4pg", 10, 1, 1, 0.1)
     assert (cfg.backup_entropy, cfg.num_layers, cfg.batch_size, cfg.offline_batch_size) == (False, 2, 256, 128)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The encoder agent (small images: the D4PG trunk needs >= 32 px)
+# ---------------------------------------------------------------------------------------------------------
+
+def _pixel_config(**kw):
+    from rlpd_cli.specs import AgentConfig
+
+    return AgentConfig(**{**dict(encoder="d4pg", ensemble_size=3, num_min_qs=1, utd=1, batch_size=4, hidden_dim=16,
+                                 backup_entropy=False), **kw})
+
+
+def _pixel_batch(cfg, size=32, act_dim=2, seed=0):
+    rng = np.random.default_rng(seed)
+    u, b = cfg.utd, cfg.batch_size
+    return {"observations": rng.integers(0, 256, (u, b, size, size, 9), dtype=np.uint8),
+            "actions": rng.uniform(-1, 1, (u, b, act_dim)).astype(np.float32),
+            "rewards": rng.normal(size=(u, b)).astype(np.float32), "masks": np.ones((u, b), np.float32),
+            "next_observations": rng.integers(0, 256, (u, b, size, size, 9), dtype=np.uint8)}
+
+
+def test_random_shift_is_within_4_pixels_and_the_same_across_stacked_frames():
+    import jax
+
+    from rlpd_cli.agents.encoders import random_shift
+
+    h = 16
+    rows, cols = np.meshgrid(np.arange(h), np.arange(h), indexing="ij")
+    image = np.repeat((rows * h + cols).astype(np.uint8)[..., None], 9, axis=-1)  # pixel value = its position
+    images = np.broadcast_to(image, (2, 64, h, h, 9))
+    shifted = np.asarray(random_shift(jax.random.PRNGKey(0), images))
+    centre = shifted[:, :, h // 2, h // 2, :].astype(int)  # = image[8 + dy, 8 + dx] with dy, dx in -4..4
+    dy, dx = centre // h - h // 2, centre % h - h // 2
+    assert np.abs(dy).max() <= 4 and np.abs(dx).max() <= 4
+    assert (dy == dy[..., :1]).all() and (dx == dx[..., :1]).all()  # one shift for all 9 channels (3 frames)
+    assert len(set(zip(dy[..., 0].ravel(), dx[..., 0].ravel(), strict=True))) > 20  # independent per sample
+    # Edge padding: a shifted image is the original translated, borders repeated (never zeros).
+    i = np.unravel_index(0, dy.shape[:2])
+    ref = np.pad(image, ((4, 4), (4, 4), (0, 0)), mode="edge")[4 + dy[i][0]:4 + dy[i][0] + h,
+                                                                 4 + dx[i][0]:4 + dx[i][0] + h]
+    assert np.array_equal(shifted[i], ref)
+
+
+def test_only_the_critic_trains_the_conv_trunk():
+    import jax
+    import jax.numpy as jnp
+
+    from rlpd_cli.agents import sac
+
+    cfg = _pixel_config()
+    agent = sac.create_agent(cfg, (32, 32, 9), 2, seed=0)
+    nets = sac.networks(cfg, 2)
+    obs = jnp.asarray(_pixel_batch(cfg)["observations"][0])
+
+    def actor_loss(actor_params):  # what actor_step differentiates: E[α log π − mean_i Q_i]
+        mean, log_std = nets.actor.apply({"params": actor_params}, obs)
+        actions, log_probs = sac.sample_tanh_normal(jax.random.PRNGKey(1), mean, log_std)
+        qs = nets.critic.apply({"params": agent.critic.params}, obs, actions)
+        return jnp.mean(0.1 * log_probs - qs.mean(axis=0))
+
+    grads = jax.grad(actor_loss)(agent.actor.params)
+    assert all(float(jnp.abs(g).max()) == 0.0 for g in jax.tree.leaves(grads["trunk"]))
+    assert max(float(jnp.abs(g).max()) for g in jax.tree.leaves(grads["head"])) > 0
+
+    critic_grads = jax.grad(lambda p: nets.critic.apply({"params": p}, obs, jnp.zeros((4, 2))).sum())(
+        agent.critic.params)
+    assert min(float(jnp.abs(g).max()) for g in jax.tree.leaves(critic_grads["trunk"])) > 0
+
+    # Through a whole update: the critic's trunk moved, the actor's is the critic's, the target's moved by τ,
+    # and the actor's optimiser never saw a trunk gradient (Adam's first moment is exactly zero there).
+    before = jax.tree.map(np.array, agent.critic.params["trunk"])
+    new, metrics = sac.update(agent, _pixel_batch(cfg))
+    assert all(np.isfinite(float(v)) for v in metrics.values())
+    moved = [np.abs(np.asarray(a) - b).max() for a, b in zip(jax.tree.leaves(new.critic.params["trunk"]),
+                                                             jax.tree.leaves(before), strict=True)]
+    assert min(moved) > 0
+    for a, c in zip(jax.tree.leaves(new.actor.params["trunk"]), jax.tree.leaves(new.critic.params["trunk"]),
+                    strict=True):
+        assert np.array_equal(np.asarray(a), np.asarray(c))
+    target_moved = [np.abs(np.asarray(t) - b).max() for t, b in zip(
+        jax.tree.leaves(new.target_critic.params["trunk"]), jax.tree.leaves(before), strict=True)]
+    assert 0 < max(target_moved) < max(moved)
+    mu = new.actor.opt_state[0].mu["trunk"]
+    assert all(float(jnp.abs(m).max()) == 0.0 for m in jax.tree.leaves(mu))
+    assert new.critic.params["critic"]["critic"]["Dense_0"]["kernel"].shape[0] == 3  # E heads, one trunk
+
+
+def test_pixel_agent_acts_on_single_and_batched_frames_and_checkpoints(tmp_path):
+    from rlpd_cli.agents import load_agent, sac, save_agent
+
+    cfg = _pixel_config()
+    agent = sac.create_agent(cfg, (32, 32, 9), 2, seed=0)
+    obs = _pixel_batch(cfg)["observations"][0]
+    agent, action = sac.sample_actions(agent, obs[0])
+    assert action.shape == (2,) and sac.eval_actions(agent, obs).shape == (4, 2)
+    save_agent(agent, tmp_path / "a.msgpack")
+    again = load_agent(sac.create_agent(cfg, (32, 32, 9), 2, seed=1), tmp_path / "a.msgpack")
+    assert np.array_equal(sac.eval_actions(again, obs), sac.eval_actions(agent, obs))
+
+
+def test_encoder_and_observation_shape_must_agree():
+    from rlpd_cli.agents import sac
+    from rlpd_cli.specs import AgentConfig
+
+    with pytest.raises(ValueError, match="needs image observations"):
+        sac.create_agent(_pixel_config(), 17, 2, seed=0)
+    with pytest.raises(ValueError, match="cannot take observations"):
+        sac.create_agent(AgentConfig(), (32, 32, 9), 2, seed=0)

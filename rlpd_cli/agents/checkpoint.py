@@ -19,13 +19,22 @@ class CheckpointError(RlpdError):
     """A checkpoint that does not belong to this agent config (or is not an agent checkpoint at all)."""
 
 
+def _plain(value):
+    """Tuples (a pixel agent's obs shape) as lists, as msgpack gives them back."""
+    return [_plain(v) for v in value] if isinstance(value, list | tuple) else value
+
+
+def _dims(agent: Agent) -> list:
+    return _plain([agent.obs_dim, agent.act_dim])
+
+
 def save_agent(agent: Agent, path: Path) -> None:
     """Write `agent` to `path` as msgpack, atomically (a crash leaves the previous file intact)."""
     path = Path(path)
     payload = {
         "format_version": FORMAT_VERSION,
         "config": agent.config.model_dump_json(),
-        "dims": [agent.obs_dim, agent.act_dim],
+        "dims": _dims(agent),
         "state": serialization.to_state_dict(jax.device_get(agent)),
     }
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -44,7 +53,7 @@ def load_agent(template: Agent, path: Path) -> Agent:
     if not isinstance(payload, dict) or payload.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"{path}: not an agent checkpoint of format {FORMAT_VERSION}")
     if payload["config"] != template.config.model_dump_json() or \
-            list(payload["dims"]) != [template.obs_dim, template.act_dim]:
+            _plain(payload["dims"]) != _dims(template):
         raise CheckpointError(f"{path}: saved with a different agent config or obs/act dims",
                               hint="resume with the run's own run.json, or start a new run")
     agent = serialization.from_state_dict(template, payload["state"])

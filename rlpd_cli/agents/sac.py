@@ -23,6 +23,7 @@ import numpy as np
 import optax
 from flax import struct
 
+from rlpd_cli.agents import encoders
 from rlpd_cli.agents.networks import CriticEnsemble, TanhNormalPolicy, Temperature, sample_tanh_normal
 from rlpd_cli.specs import AgentConfig
 
@@ -49,7 +50,7 @@ class Agent(struct.PyTreeNode):
     step: jax.Array  # int32: number of `update` calls (env steps trained on)
     critic_step: jax.Array  # int32: number of critic gradient steps (= U · step)
     config: AgentConfig = struct.field(pytree_node=False)
-    obs_dim: int = struct.field(pytree_node=False)
+    obs_dim: int | tuple[int, ...] = struct.field(pytree_node=False)  # a tuple (H, W, C) for pixel agents
     act_dim: int = struct.field(pytree_node=False)
 
 
@@ -59,7 +60,7 @@ class Agent(struct.PyTreeNode):
 
 @dataclass(frozen=True)
 class Nets:
-    actor: TanhNormalPolicy
+    actor: TanhNormalPolicy  # (pixels: encoders.PixelTanhNormalPolicy, same signature; so for the critics)
     critic: CriticEnsemble  # E members
     target_subset: CriticEnsemble  # the same critic with Z members: evaluates gathered target params
     temperature: Temperature
@@ -84,10 +85,12 @@ def networks(config: AgentConfig, act_dim: int) -> Nets:
     else:
         critic_tx = optax.adam(config.critic_lr)
     target_entropy = config.target_entropy if config.target_entropy is not None else -act_dim / 2
+    actor, critic, target_subset = encoders.build(config.encoder, act_dim, config.ensemble_size, config.num_min_qs,
+                                                  hidden, critic_kwargs)
     return Nets(
-        actor=TanhNormalPolicy(act_dim, hidden),
-        critic=CriticEnsemble(config.ensemble_size, **critic_kwargs),
-        target_subset=CriticEnsemble(config.num_min_qs, **critic_kwargs),
+        actor=actor,
+        critic=critic,
+        target_subset=target_subset,
         temperature=Temperature(config.init_temperature),
         actor_tx=optax.adam(config.actor_lr),
         critic_tx=critic_tx,
@@ -100,7 +103,7 @@ def networks(config: AgentConfig, act_dim: int) -> Nets:
 def _init(config: AgentConfig, obs_dim: int, act_dim: int, key: jax.Array) -> dict[str, Any]:
     nets = networks(config, act_dim)
     key, k_actor, k_critic, k_temp = jax.random.split(key, 4)
-    obs = jnp.zeros((1, obs_dim), jnp.float32)
+    obs = jnp.zeros((1, *obs_shape(obs_dim)), jnp.float32)
     act = jnp.zeros((1, act_dim), jnp.float32)
     actor = nets.actor.init(k_actor, obs)["params"]
     critic = nets.critic.init(k_critic, obs, act)["params"]
@@ -117,8 +120,22 @@ def _init(config: AgentConfig, obs_dim: int, act_dim: int, key: jax.Array) -> di
     )
 
 
-def create_agent(config: AgentConfig, obs_dim: int, act_dim: int, seed: int) -> Agent:
-    """A fresh agent; the same (config, dims, seed) always gives the same parameters."""
+def obs_shape(obs_dim: int | tuple[int, ...]) -> tuple[int, ...]:
+    return (int(obs_dim),) if isinstance(obs_dim, int | np.integer) else tuple(int(d) for d in obs_dim)
+
+
+def create_agent(config: AgentConfig, obs_dim: int | tuple[int, ...], act_dim: int, seed: int) -> Agent:
+    """A fresh agent; the same (config, dims, seed) always gives the same parameters.
+
+    obs_dim: features of a state observation, or the (H, W, C) shape of a pixel one (encoder: d4pg).
+    """
+    if not isinstance(obs_dim, int | np.integer):
+        obs_dim = obs_shape(obs_dim)
+        if (config.encoder == "none") != (len(obs_dim) == 1):
+            raise ValueError(f"encoder {config.encoder!r} cannot take observations of shape {obs_dim}")
+        obs_dim = obs_dim[0] if len(obs_dim) == 1 else obs_dim
+    elif config.encoder != "none":
+        raise ValueError(f"encoder {config.encoder!r} needs image observations (H, W, C), got obs_dim {obs_dim}")
     state = _init(config, obs_dim, act_dim, jax.random.PRNGKey(seed))
     return Agent(**state, config=config, obs_dim=obs_dim, act_dim=act_dim)
 
@@ -157,7 +174,7 @@ def critic_step(nets: Nets, config: AgentConfig, critic: TrainState, target: Tra
     next_actions, next_log_probs = sample_tanh_normal(k_pi, mean, log_std)
     # min over a fresh random subset Z of the *current* target critics (gathered: only Z forward passes)
     subset = sample_critic_subset(k_subset, config.ensemble_size, config.num_min_qs)
-    subset_params = jax.tree.map(lambda p: p[subset], target.params)
+    subset_params = encoders.gather_members(target.params, subset)
     next_qs = nets.target_subset.apply({"params": subset_params}, batch["next_observations"], next_actions,
                                        training, rngs={"dropout": k_drop_target})
     y = td_target(batch["rewards"], batch["masks"], next_qs, next_log_probs, config.discount, alpha,
@@ -214,10 +231,10 @@ def update_keys(rng: jax.Array, utd: int) -> tuple[jax.Array, jax.Array, jax.Arr
     return rng, jax.random.split(critic_key, utd), actor_key
 
 
-def _check_batch(batch: Batch, config: AgentConfig, obs_dim: int, act_dim: int) -> None:
-    u, b = config.utd, config.batch_size
-    expected = {"observations": (u, b, obs_dim), "actions": (u, b, act_dim), "rewards": (u, b), "masks": (u, b),
-                "next_observations": (u, b, obs_dim)}
+def _check_batch(batch: Batch, config: AgentConfig, obs_dim: int | tuple[int, ...], act_dim: int) -> None:
+    u, b, obs = config.utd, config.batch_size, obs_shape(obs_dim)
+    expected = {"observations": (u, b, *obs), "actions": (u, b, act_dim), "rewards": (u, b), "masks": (u, b),
+                "next_observations": (u, b, *obs)}
     for key, shape in expected.items():
         if batch[key].shape != shape:
             raise ValueError(f"update: batch[{key!r}] has shape {batch[key].shape}, expected {shape} "
@@ -235,9 +252,16 @@ def update(agent: Agent, batch: Batch) -> tuple[Agent, dict[str, jax.Array]]:
     """
     config = agent.config
     nets = networks(config, agent.act_dim)
-    batch = {k: jnp.asarray(batch[k], jnp.float32) for k in BATCH_KEYS}
+    # --- pixels: uint8 observations stay uint8 (the encoder scales them), shifted here ---
+    pixels = config.encoder != "none"
+    batch = {k: jnp.asarray(batch[k], batch[k].dtype if pixels and "observations" in k else jnp.float32)
+             for k in BATCH_KEYS}
     _check_batch(batch, config, agent.obs_dim, agent.act_dim)  # shapes are static: this runs at trace time
     rng, step_keys, actor_key = update_keys(agent.rng, config.utd)
+    if pixels:
+        rng, shift_key = jax.random.split(rng)
+        batch = encoders.augment_batch(batch, shift_key)  # once, on all U minibatches (as the reference)
+    # --- end pixels ---
     alpha = nets.temperature.apply({"params": agent.temperature.params})
 
     def body(carry, xs):
@@ -248,7 +272,9 @@ def update(agent: Agent, batch: Batch) -> tuple[Agent, dict[str, jax.Array]]:
 
     (critic, target), infos = jax.lax.scan(body, (agent.critic, agent.target_critic), (batch, step_keys))
     last = jax.tree.map(lambda x: x[-1], batch)
-    actor, temperature, actor_info = actor_step(nets, config, agent.actor, agent.temperature, critic.params,
+    # pixels: the actor acts on the critic's trunk, just trained (identity for state agents)
+    actor = agent.actor.replace(params=encoders.share_trunk(agent.actor.params, critic.params))
+    actor, temperature, actor_info = actor_step(nets, config, actor, agent.temperature, critic.params,
                                                 last, actor_key)
     metrics = {
         "critic_loss": infos["critic_loss"].mean(),
@@ -281,14 +307,14 @@ def _mode(config: AgentConfig, act_dim: int, actor_params: Params, observations:
     return jnp.tanh(mean)
 
 
-def _as_batch(observations: np.ndarray | jax.Array) -> tuple[jax.Array, bool]:
+def _as_batch(observations: np.ndarray | jax.Array, obs_dim: int | tuple[int, ...]) -> tuple[jax.Array, bool]:
     obs = jnp.asarray(observations, jnp.float32)
-    return (obs[None], True) if obs.ndim == 1 else (obs, False)
+    return (obs[None], True) if obs.ndim == len(obs_shape(obs_dim)) else (obs, False)
 
 
 def sample_actions(agent: Agent, observations: np.ndarray) -> tuple[Agent, np.ndarray]:
-    """ã ~ π(·|s) for [obs] or [N, obs]; returns the agent with its key advanced."""
-    obs, single = _as_batch(observations)
+    """ã ~ π(·|s) for [obs] or [N, obs] (pixels: [H, W, C] or [N, H, W, C]); returns the agent with its key advanced."""
+    obs, single = _as_batch(observations, agent.obs_dim)
     rng, actions = _sample(agent.config, agent.act_dim, agent.actor.params, agent.rng, obs)
     actions = np.asarray(actions)
     return agent.replace(rng=rng), (actions[0] if single else actions)
@@ -296,7 +322,7 @@ def sample_actions(agent: Agent, observations: np.ndarray) -> tuple[Agent, np.nd
 
 def eval_actions(agent: Agent, observations: np.ndarray) -> np.ndarray:
     """The deterministic action tanh(μ(s)) for [obs] or [N, obs]."""
-    obs, single = _as_batch(observations)
+    obs, single = _as_batch(observations, agent.obs_dim)
     actions = np.asarray(_mode(agent.config, agent.act_dim, agent.actor.params, obs))
     return actions[0] if single else actions
 

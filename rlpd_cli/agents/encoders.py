@@ -1,0 +1,138 @@
+"""Pixel encoders for the RLPD learner (paper Sec. 5, "Does RLPD transfer to pixels?"; PIXELS.md).
+
+`encoder: d4pg` (AgentConfig) swaps the actor and critic of sac.py for these, with the same call signatures:
+
+    critic  Q_i(o, a) = head_i( tanh(LN(Dense50(trunk(o)))), a ),  i = 1..E   one conv trunk, E MLP heads
+    actor   π(·|o)   = policy( tanh(LN(Dense50(sg(trunk(o))))) )             its own Dense50/LN, no conv grads
+
+trunk = D4PG conv stack: 32/64/128/256 filters, 3×3, stride 2, VALID, ReLU (64 → 31 → 15 → 7 → 3, 2,304
+features); uint8 pixels / 255. Only the critic's TD loss trains the trunk: the actor applies stop-gradient
+to the trunk's output, and its copy of the trunk params is overwritten with the critic's before the actor
+step (`share_trunk`), so acting and the actor loss always see the critic's current trunk. The target critic
+(trunk included) moves by Polyak with the rest, since it is the same params tree.
+
+Params layout: {"trunk", "head", "critic"} for the critic, where "critic" is CriticEnsemble's (leading axis
+E); a state critic is {"critic"} alone. So `gather_members` — picking the target subset Z — gathers the
+leaves under "critic" for both, and the shared trunk and head are used as they are.
+
+Augmentation (DrQ random shift): each image is edge-padded by 4 and cropped back at a random offset
+0..8 in H and W, independently per sample; the stacked frames are channels, so they shift together; obs
+and next obs get independent keys. It runs inside the jitted update on the whole [U, B] batch at once.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+from rlpd_cli.agents.networks import CriticEnsemble, TanhNormalPolicy
+
+Params = Any
+
+TRUNK_FEATURES = (32, 64, 128, 256)
+LATENT_DIM = 50
+SHIFT = 4
+
+# D4PG / the reference: xavier-uniform conv kernels (no orthogonal init: see networks.default_init).
+conv_init = nn.initializers.xavier_uniform()
+
+
+class D4PGTrunk(nn.Module):
+    """uint8 [..., H, W, C] -> float [..., features]: Conv(3×3, stride 2, VALID) → ReLU per filter count."""
+
+    features: Sequence[int] = TRUNK_FEATURES
+
+    @nn.compact
+    def __call__(self, observations: jax.Array) -> jax.Array:
+        x = observations.astype(jnp.float32) / 255.0
+        lead = x.shape[:-3]
+        x = x.reshape((-1, *x.shape[-3:]))
+        for n in self.features:
+            x = nn.relu(nn.Conv(n, (3, 3), strides=(2, 2), padding="VALID", kernel_init=conv_init)(x))
+        return x.reshape((*lead, -1))
+
+
+class LatentHead(nn.Module):
+    """Dense(50) → LayerNorm → tanh: the low-dimensional state the MLPs see."""
+
+    latent_dim: int = LATENT_DIM
+
+    @nn.compact
+    def __call__(self, features: jax.Array) -> jax.Array:
+        return jnp.tanh(nn.LayerNorm()(nn.Dense(self.latent_dim)(features)))
+
+
+class PixelCriticEnsemble(nn.Module):
+    """E critic heads over one shared trunk + latent head (the trunk runs once per observation)."""
+
+    num: int
+    hidden_dims: Sequence[int]
+    layer_norm: bool = False
+    dropout_rate: float = 0.0
+
+    @nn.compact
+    def __call__(self, observations: jax.Array, actions: jax.Array, training: bool = False) -> jax.Array:
+        z = LatentHead(name="head")(D4PGTrunk(name="trunk")(observations))
+        return CriticEnsemble(self.num, self.hidden_dims, self.layer_norm, self.dropout_rate, name="critic")(
+            z, actions, training)
+
+
+class PixelTanhNormalPolicy(nn.Module):
+    """The tanh-Gaussian policy on stop-gradient trunk features with its own latent head."""
+
+    act_dim: int
+    hidden_dims: Sequence[int]
+
+    @nn.compact
+    def __call__(self, observations: jax.Array) -> tuple[jax.Array, jax.Array]:
+        features = jax.lax.stop_gradient(D4PGTrunk(name="trunk")(observations))
+        return TanhNormalPolicy(self.act_dim, self.hidden_dims, name="policy")(LatentHead(name="head")(features))
+
+
+def build(encoder: str, act_dim: int, num: int, num_min_qs: int, hidden: Sequence[int],
+          critic_kwargs: dict[str, Any]) -> tuple[nn.Module, nn.Module, nn.Module]:
+    """(actor, critic with E members, critic with Z members) for `encoder` ('none' = the state networks)."""
+    if encoder == "none":
+        return (TanhNormalPolicy(act_dim, hidden), CriticEnsemble(num, **critic_kwargs),
+                CriticEnsemble(num_min_qs, **critic_kwargs))
+    if encoder == "d4pg":
+        return (PixelTanhNormalPolicy(act_dim, hidden), PixelCriticEnsemble(num, **critic_kwargs),
+                PixelCriticEnsemble(num_min_qs, **critic_kwargs))
+    raise ValueError(f"unknown encoder {encoder!r}")
+
+
+def gather_members(params: Params, members: jax.Array) -> Params:
+    """The critic params of ensemble `members` (the leaves under "critic"); a shared trunk/head as is."""
+    return {key: jax.tree.map(lambda p: p[members], value) if key == "critic" else value
+            for key, value in params.items()}
+
+
+def share_trunk(actor_params: Params, critic_params: Params) -> Params:
+    """The actor's params with its trunk replaced by the critic's (identity for state agents)."""
+    if "trunk" not in actor_params:
+        return actor_params
+    return {**actor_params, "trunk": critic_params["trunk"]}
+
+
+def random_shift(key: jax.Array, images: jax.Array, pad: int = SHIFT) -> jax.Array:
+    """[..., H, W, C] images, each edge-padded by `pad` and cropped back at its own offset in 0..2·pad."""
+    h, w, c = images.shape[-3:]
+    flat = images.reshape((-1, h, w, c))
+    offsets = jax.random.randint(key, (flat.shape[0], 2), 0, 2 * pad + 1)
+    padded = jnp.pad(flat, ((0, 0), (pad, pad), (pad, pad), (0, 0)), mode="edge")
+
+    def crop(image: jax.Array, offset: jax.Array) -> jax.Array:
+        return jax.lax.dynamic_slice(image, (offset[0], offset[1], 0), (h, w, c))
+
+    return jax.vmap(crop)(padded, offsets).reshape(images.shape)
+
+
+def augment_batch(batch: dict[str, jax.Array], key: jax.Array) -> dict[str, jax.Array]:
+    """Random shifts of observations and next observations, with independent keys."""
+    k_obs, k_next = jax.random.split(key)
+    return {**batch, "observations": random_shift(k_obs, batch["observations"]),
+            "next_observations": random_shift(k_next, batch["next_observations"])}
