@@ -32,7 +32,9 @@ DOMAIN_PRESETS: dict[str, dict[str, Any]] = {
     "locomotion": {"num_min_qs": 2, "backup_entropy": True, "num_layers": 2},
     "antmaze": {"num_min_qs": 1, "backup_entropy": False, "num_layers": 3},
     "adroit": {"num_min_qs": 2, "backup_entropy": False, "num_layers": 3},
-    "dmc_pixels": {"num_min_qs": 1, "backup_entropy": False, "num_layers": 2},
+    # + the reference pixel config (PIXELS.md): the D4PG conv encoder, E 10, UTD 1, initial alpha 0.1.
+    "dmc_pixels": {"num_min_qs": 1, "backup_entropy": False, "num_layers": 2, "encoder": "d4pg",
+                   "ensemble_size": 10, "utd": 1, "init_temperature": 0.1},
 }
 
 # Methods the paper compares, as nothing but named configs (Sec. 5, Figs. 1, 3, 10-11).
@@ -74,12 +76,13 @@ PRETRAINING_ALGOS = ("iql_finetune",)
 OFFLINE_ONLY_ALGOS = ("bc",)
 
 # Fields added after run ids were first published: left out of the run-id hash while at their default, so
-# every run planned before they existed keeps its id (and is not rerun). Add new AgentConfig / Budget fields
-# here; tests/test_specs.py pins the id of a fixed RunSpec.
+# every run planned before they existed keeps its id (and is not rerun). Add new AgentConfig / Budget /
+# TaskEntry fields here; tests/test_specs.py and tests/test_pixels.py pin the ids of fixed RunSpecs.
 HASH_OMIT_AT_DEFAULT: dict[str, tuple[str, ...]] = {
     "agent": ("expectile", "awr_beta", "awr_max_weight", "value_lr", "actor_dropout", "actor_lr_cosine_steps",
-              "reward_return_scale"),
+              "reward_return_scale", "encoder"),
     "budget": ("pretrain_steps", "pretrain_eval_every"),
+    "task": ("pixels",),
 }
 
 
@@ -128,6 +131,10 @@ class AgentConfig(_Model):
     temp_lr: float = Field(3e-4, gt=0.0, le=1.0, description="Adam learning rate of the temperature.")
     init_temperature: float = Field(1.0, gt=0.0, le=100.0, description="Initial entropy temperature alpha.")
     target_entropy: float | None = Field(None, description="Target entropy; None means -dim(A)/2 (Table 1).")
+    # Pixels (rlpd_cli/agents/encoders.py). Added after run ids existed: left out of the run id at its default.
+    encoder: Literal["none", "d4pg"] = Field("none", description=(
+        "Observation encoder: 'none' (state vectors) or 'd4pg' (conv trunk shared by actor and critic, "
+        "trained by the critic only, random-shift augmentation; pixel tasks)."))
 
     # IQL (algo: iql_finetune). Defaults: the official code's mujoco_config.py; `preset` applies the
     # per-domain values of IQL_DOMAIN_PRESETS (github.com/ikostrikov/implicit_q_learning, configs/).
@@ -250,6 +257,10 @@ class TaskEntry(_Model):
     reward_bias: float = Field(0.0, description="See reward_scale. Never applied to evaluation returns.")
     agent: dict[str, Any] = Field(default_factory=dict, description="Agent overrides for this task only.")
     budget: dict[str, Any] = Field(default_factory=dict, description="Budget overrides for this task only.")
+    # Added after run ids existed: left out of the run id when unset.
+    pixels: bool | None = Field(None, description=(
+        "Observe 64x64 camera frames (stacked x3) instead of state; for `env: dmc:DOMAIN-TASK`. Unset: the "
+        "task's own (V-D4RL tasks: true; dm_control envs: false)."))
 
     @property
     def is_custom(self) -> bool:
@@ -359,7 +370,7 @@ class RunSpec(_Model):
         the budget's output-only fields (Budget.UNHASHED); a changed config is a new run.
         """
         payload = {
-            "task": self.task.model_dump(mode="json", exclude={"agent", "budget"}),
+            "task": hashed_fields("task", self.task.model_dump(mode="json", exclude={"agent", "budget"})),
             "agent": hashed_fields("agent", self.agent.model_dump(mode="json")),
             "budget": hashed_fields("budget", self.budget.model_dump(mode="json")),
             "seed": self.seed,
@@ -369,8 +380,8 @@ class RunSpec(_Model):
 
 
 def hashed_fields(section: str, dumped: dict[str, Any]) -> dict[str, Any]:
-    """`dumped` (an AgentConfig / Budget model_dump) without the HASH_OMIT_AT_DEFAULT fields at their default."""
-    model = {"agent": AgentConfig, "budget": Budget}[section]
+    """`dumped` (an AgentConfig / Budget / TaskEntry model_dump) without the HASH_OMIT_AT_DEFAULT fields at their default."""
+    model = {"agent": AgentConfig, "budget": Budget, "task": TaskEntry}[section]
     omit = {name for name in HASH_OMIT_AT_DEFAULT[section]
             if name in dumped and dumped[name] == model.model_fields[name].default}
     omit |= set(getattr(model, "UNHASHED", ()))  # output-only fields (videos): never in the run id
@@ -465,6 +476,34 @@ def check_suite(suite: Suite, path: Path, root: yaml.Node | None) -> None:
                 raise SuiteError(f"{path}{_line_of(root, ('tasks', i))}: tasks[{i}]: variant {variant!r} "
                                  f"(algo {agent.algo}) learns from offline data, but task {entry.name!r} has no "
                                  "dataset", hint="give `dataset:` for this task, or leave this variant out")
+            _check_encoder(agent, suite, i, variant, path, root)
+
+
+def _check_encoder(agent: AgentConfig, suite: Suite, i: int, variant: str, path: Path, root: yaml.Node | None) -> None:
+    """An encoder needs pixel observations and pixels need an encoder: either mismatch cannot train."""
+    from rlpd_cli.envs.registry import task_uses_pixels
+
+    entry = suite.tasks[i]
+    pixels = task_uses_pixels(entry)
+    if pixels == (agent.encoder != "none"):
+        return
+    field = "encoder" if _set_in_layers("encoder", suite, i, variant) else "preset"
+    where = _where(field, suite, i, variant, path, root)
+    if pixels:
+        message = f"agent.encoder (task {entry.name!r}, variant {variant!r}): pixel observations need an encoder"
+        hint = "set agent.encoder: d4pg (or preset: dmc_pixels)"
+    else:
+        message = (f"agent.encoder (task {entry.name!r}, variant {variant!r}): encoder {agent.encoder!r} needs pixel "
+                   f"observations, but this task observes state")
+        hint = "use encoder: none for state tasks, or pixels: true with env: dmc:DOMAIN-TASK"
+    if field == "preset" and not _set_in_layers("preset", suite, i, variant):
+        where = f"{path}{_line_of(root, ('tasks', i))}"
+    raise SuiteError(f"{where}: {message}", hint=hint)
+
+
+def _set_in_layers(field: str, suite: Suite, i: int, variant: str) -> bool:
+    entry = suite.tasks[i]
+    return any(field in layer for layer in (suite.overrides.agent, suite.variants[variant], entry.agent, suite.agent))
 
 
 def resolve_budget(suite: Suite, entry: TaskEntry, agent: AgentConfig | None = None) -> Budget:
@@ -507,6 +546,21 @@ def _resolve_error(exc: ValidationError, suite: Suite, task_index: int, variant:
         context = f"task {entry.name!r}" + (f", variant {variant!r}" if variant is not None else "")
         lines.append(f"{where}: {label} ({context}): {_error_text(err, model)}")
     return "\n".join(lines)
+
+
+def _where(field: str, suite: Suite, task_index: int, variant: str, path: Path, root: yaml.Node | None) -> str:
+    """'file:line' (or '--set ...') of the layer that set an agent/budget field."""
+    entry = suite.tasks[task_index]
+    if field in suite.overrides.agent or field in suite.overrides.budget:
+        return f"--set {field}={suite.overrides.agent.get(field, suite.overrides.budget.get(field))}"
+    if field in suite.variants[variant]:
+        return f"{path}{_line_of(root, ('variants', variant, field))}"
+    if field in entry.agent or field in entry.budget:
+        section = "agent" if field in entry.agent else "budget"
+        return f"{path}{_line_of(root, ('tasks', task_index, section, field))}"
+    if field in suite.agent:
+        return f"{path}{_line_of(root, ('agent', field))}"
+    return f"{path}{_line_of(root, ('variants', variant))}"
 
 
 def _format_errors(exc: ValidationError, path: Path, root: yaml.Node | None,
