@@ -19,7 +19,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from rlpd_cli.errors import SuiteError
-from rlpd_cli.specs import ALGO_PRESETS, DOMAIN_PRESETS, resolve_agent
+from rlpd_cli.specs import ALGO_PRESETS, DOMAIN_PRESETS, OFFLINE_ONLY_ALGOS, PRETRAINING_ALGOS, resolve_agent
 
 
 @dataclass(frozen=True)
@@ -182,8 +182,13 @@ def factor_variants(factors: list[str], levels: dict[str, list[str]] | None = No
 
 
 def _check_runs_everywhere(name: str, overrides: dict[str, Any]) -> None:
-    """A variant must give a valid AgentConfig under every domain preset and algo preset."""
-    bases = [{}] + [{"preset": p} for p in DOMAIN_PRESETS] + [{"algo": a} for a in ALGO_PRESETS]
+    """A variant must give a valid AgentConfig under every domain preset and every SAC-family algo preset.
+
+    The factors are the paper's SAC-family switches (CDQ, LayerNorm, entropy backup, depth, sampling, ...);
+    IQL and BC are other learners whose own validation rejects the ones that do not apply to them.
+    """
+    sac_family = [a for a in ALGO_PRESETS if a not in (*PRETRAINING_ALGOS, *OFFLINE_ONLY_ALGOS)]
+    bases = [{}] + [{"preset": p} for p in DOMAIN_PRESETS] + [{"algo": a} for a in sac_family]
     for base in bases:
         try:
             resolve_agent([base], overrides)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 
 import pytest
+from pydantic import ValidationError
 
 from rlpd_cli import specs
 from rlpd_cli.ablations import FACTORS, factor_table, factor_variants, get_factor
@@ -31,12 +32,21 @@ def test_every_level_resolves_under_every_preset(name: str, preset: str | None) 
             assert getattr(agent, field) == value, (name, levels, field)
 
 
-@pytest.mark.parametrize("algo", list(specs.ALGO_PRESETS))
-def test_every_level_resolves_under_every_algo(algo: str) -> None:
+SAC_FAMILY = [a for a in specs.ALGO_PRESETS if a not in (*specs.PRETRAINING_ALGOS, *specs.OFFLINE_ONLY_ALGOS)]
+
+
+@pytest.mark.parametrize("algo", SAC_FAMILY)
+def test_every_level_resolves_under_every_sac_family_algo(algo: str) -> None:
     for factor in FACTORS.values():
         for overrides in factor.levels.values():
             _resolve("antmaze", overrides, algo)
             _resolve("locomotion", overrides, algo)
+
+
+def test_a_factor_that_does_not_apply_to_iql_is_a_clear_error() -> None:
+    """IQL takes the minimum over all its critics: an ablation of Z is not an IQL variant."""
+    with pytest.raises(ValidationError, match="num_min_qs"):
+        _resolve("antmaze", {"num_min_qs": 1}, "iql_finetune")
 
 
 def test_levels_change_the_named_fields() -> None:
