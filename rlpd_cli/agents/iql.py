@@ -198,7 +198,7 @@ def _mode(config: AgentConfig, act_dim: int, actor_params: Params, observations:
 
 
 def sample_actions(agent: IQLAgent, observations: np.ndarray) -> tuple[IQLAgent, np.ndarray]:
-    obs, single = _as_batch(observations)
+    obs, single = _as_batch(observations, agent.obs_dim)
     rng, actions = _sample(agent.config, agent.act_dim, agent.actor.params, agent.rng, obs)
     actions = np.asarray(actions)
     return agent.replace(rng=rng), (actions[0] if single else actions)
@@ -206,7 +206,7 @@ def sample_actions(agent: IQLAgent, observations: np.ndarray) -> tuple[IQLAgent,
 
 def eval_actions(agent: IQLAgent, observations: np.ndarray) -> np.ndarray:
     """The deterministic action: the policy mean tanh(μ(s))."""
-    obs, single = _as_batch(observations)
+    obs, single = _as_batch(observations, agent.obs_dim)
     actions = np.asarray(_mode(agent.config, agent.act_dim, agent.actor.params, obs))
     return actions[0] if single else actions
 
