@@ -24,7 +24,7 @@ app = typer.Typer(help="RLPD experiment runner: suites of tasks x seeds x varian
                   no_args_is_help=True, add_completion=True, pretty_exceptions_enable=False)
 data_app = typer.Typer(help="Offline datasets: list, download, import, generate.", no_args_is_help=True)
 app.add_typer(data_app, name="data")
-console = Console()
+console = Console(soft_wrap=True)  # text lines (paths, commands) are never wrapped; tables go through show()
 err_console = Console(stderr=True, soft_wrap=True)
 
 EMBEDDED_SUITES = Path(__file__).resolve().parent.parent / "suites"

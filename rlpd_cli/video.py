@@ -38,6 +38,7 @@ def use_headless_gl() -> None:
 
 def has_mp4_encoder() -> bool:
     try:
+        import imageio.v2  # noqa: F401
         import imageio_ffmpeg
 
         return bool(imageio_ffmpeg.get_ffmpeg_exe())

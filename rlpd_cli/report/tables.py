@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 from rich.text import Text
 
@@ -140,12 +141,14 @@ def print_report(console: Console, summary: pd.DataFrame, reference: str | None,
             cells.append(_poi(row))
         table.add_row(*[Text(c) for c in cells], style="bold" if row["scope"] != "task" else None)
         prev = row["task"]
-    console.print(table)
+    from rlpd_cli.output import show
+
+    show(console, table)
     for w in warnings:
-        console.print(f"[yellow]warning:[/] {w}", highlight=False)
+        console.print(f"[yellow]warning:[/] {escape(w)}", highlight=False, soft_wrap=True)
     console.print(f"[bold]{len(files)} files written:[/]")
     for f in files:
-        console.print(f"  {f}", highlight=False)
+        console.print(f"  {escape(str(f))}", highlight=False, soft_wrap=True)  # a path is never wrapped
 
 
 def resources_frame(runs: pd.DataFrame) -> pd.DataFrame:
