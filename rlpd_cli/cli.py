@@ -49,9 +49,12 @@ def _root(debug: Annotated[bool, typer.Option("--debug", help="Show Python trace
 
 # -- shell completion (typer): suite files, task and factor names ------------------------------------------
 def _complete_suites(incomplete: str) -> list[str]:
-    found = sorted({str(p) for p in Path().glob("**/*.y*ml") if p.suffix in (".yaml", ".yml")
-                    and "results" not in p.parts} | {str(p) for p in EMBEDDED_SUITES.glob("*.yaml")})
-    return [f for f in found if f.startswith(incomplete)]
+    """YAML files in the directory being typed (and in ./suites), then the embedded suites."""
+    typed = Path(incomplete).parent if "/" in incomplete else Path()
+    found = [p for d in dict.fromkeys([typed, typed / "suites"]) if d.is_dir() for p in sorted(d.iterdir())
+             if p.suffix in (".yaml", ".yml")]
+    names = [str(p) for p in found] + [str(p) for p in sorted(EMBEDDED_SUITES.glob("*.yaml"))]
+    return [n for n in dict.fromkeys(names) if n.startswith(incomplete)]
 
 
 def _complete_list(names: list[str], incomplete: str) -> list[str]:

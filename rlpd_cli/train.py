@@ -53,7 +53,7 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     from rlpd_cli import agents
     from rlpd_cli.data import MixedSampler, ReplayBuffer
     from rlpd_cli.envs.registry import get_task
-    from rlpd_cli.tracking import open_sink
+    from rlpd_cli.tracking import open_sink, warn
 
     cfg, budget = spec.agent, spec.budget
     task = get_task(spec.task)
@@ -72,7 +72,7 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     state = LoopState()
 
     ckpt = Checkpoint(run_dir.checkpoint_dir)
-    restored = ckpt.load_latest(agent, buffer, warn=lambda note: _warn(run_dir, note))
+    restored = ckpt.load_latest(agent, buffer, warn=lambda note: warn(run_dir, note))  # worker.log + status
     if restored is not None:
         agent, buffer, rng, state = restored
     elif cfg.buffer == "initialize" and offline is not None:
@@ -159,12 +159,6 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     _status(run_dir, state, budget.steps, speed.rate())
     ckpt.remove()  # a finished run is never resumed; its CSVs are the record
     return state
-
-
-def _warn(run_dir: RunDir, note: str) -> None:
-    """A warning for worker.log and status.json (`rlpd status` shows it)."""
-    print(f"warning: {note}", flush=True)
-    run_dir.update_status(warning=note)
 
 
 def check_finite(metrics: dict[str, Any], step: int) -> None:

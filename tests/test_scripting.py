@@ -77,7 +77,8 @@ def test_version_exit_codes_and_completion():
     assert "Exit codes" in rlpd("run", "--help", env={"COLUMNS": "200"}).stdout
 
     def complete(words: str) -> list[str]:
-        env = {"_RLPD_COMPLETE": "complete_bash", "COMP_WORDS": words, "COMP_CWORD": str(len(words.split()) - 1)}
+        cword = len(words.split()) - (0 if words.endswith(" ") else 1)
+        env = {"_RLPD_COMPLETE": "complete_bash", "COMP_WORDS": words, "COMP_CWORD": str(cword)}
         result = rlpd(env=env)
         assert result.returncode == 0, result.stderr
         return result.stdout.split()
@@ -87,3 +88,4 @@ def test_version_exit_codes_and_completion():
     assert "pointmaze-umaze,antmaze-large-diverse" in complete("rlpd run x.yaml --tasks pointmaze-umaze,antmaze-la")
     suites = complete("rlpd validate ")
     assert any(s.endswith(os.path.join("suites", "quickstart.yaml")) for s in suites)
+    assert complete("rlpd validate suites/quick") == ["suites/quickstart.yaml"]
