@@ -47,9 +47,13 @@ def show(console: Console, renderable: Any) -> None:
     if console.is_terminal:
         console.print(renderable)
         return
-    wide = Console(file=console.file, width=_WIDE, color_system=None, highlight=False, soft_wrap=False,
-                   emoji=False)
-    wide.print(renderable)
+    # The same console (its file, recording, colours), only wider while this table is drawn.
+    saved = console.__dict__.get("_width")
+    console.width = _WIDE
+    try:
+        console.print(renderable)
+    finally:
+        console.__dict__["_width"] = saved
 
 
 def emit(console: Console, rows: Sequence[dict[str, Any]], fmt: str, *, title: str | None = None,
