@@ -102,7 +102,7 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
         result = task.evaluate(lambda o: agents.eval_actions(agent, o), budget.eval_episodes,
                                seed=10_000 + spec.seed)
         state.last_score = float(result["normalized_score"])
-        eval_log.append({"step": step, **result, "wall_time_s": state.wall_time_s + elapsed(),
+        eval_log.append({"step": step, **result, "wall_time_s": wall_before + elapsed(),
                          "env_steps_per_s": speed.rate()})
         if not math.isfinite(state.last_score):
             state.last_score = None

@@ -20,4 +20,5 @@ variants:
   rlpd: {label: RLPD}
   # IQL's AntMaze values (IQL_DOMAIN_PRESETS["antmaze"]: sparse goal reaching), 20k offline steps first
   iql: {algo: iql_finetune, expectile: 0.9, awr_beta: 10.0, label: "Prior SoTA (IQL + fine-tuning)"}
-  bc: {algo: bc, label: BC}
+  # BC at lr 1e-3: at 3e-4 it needed several times more steps on the UMaze expert data (tests/test_prior_sota.py)
+  bc: {algo: bc, actor_lr: 0.001, label: BC}
