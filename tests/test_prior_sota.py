@@ -279,3 +279,17 @@ def test_iql_on_a_task_without_dataset_is_an_error_at_the_task_line(tmp_path):
     with pytest.raises(SuiteError) as err:
         load_suite(path)
     assert f"{path}:6" in str(err.value) and "algo iql_finetune" in str(err.value) and "no dataset" in str(err.value)
+
+
+def test_prior_sota_benchmark_times_every_learner_without_recompiles():
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "prior_sota_throughput.py"
+    spec = importlib.util.spec_from_file_location("prior_sota_throughput", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    result = module.main(["--hidden-dim", "8", "--utd", "2", "--calls", "2", "--rounds", "1"])
+    assert set(result["learners"]) == {"rlpd", "iql_finetune", "bc"}
+    for r in result["learners"].values():
+        assert r["recompiles"] == 0 and r["s_per_call"] > 0
+    assert result["learners"]["rlpd"]["ratio_to_rlpd"] == 1.0
