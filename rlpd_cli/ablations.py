@@ -19,7 +19,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from rlpd_cli.errors import SuiteError
-from rlpd_cli.specs import ALGO_PRESETS, DOMAIN_PRESETS, resolve_agent
+from rlpd_cli.specs import DOMAIN_PRESETS, SAC_FAMILY_ALGOS, resolve_agent
 
 
 @dataclass(frozen=True)
@@ -182,8 +182,11 @@ def factor_variants(factors: list[str], levels: dict[str, list[str]] | None = No
 
 
 def _check_runs_everywhere(name: str, overrides: dict[str, Any]) -> None:
-    """A variant must give a valid AgentConfig under every domain preset and algo preset."""
-    bases = [{}] + [{"preset": p} for p in DOMAIN_PRESETS] + [{"algo": a} for a in ALGO_PRESETS]
+    """A variant must give a valid AgentConfig under every domain preset and SAC-family algo preset.
+
+    Factors are RLPD's knobs; IQL and BC (other learners) are not ablated with them.
+    """
+    bases = [{}] + [{"preset": p} for p in DOMAIN_PRESETS] + [{"algo": a} for a in SAC_FAMILY_ALGOS]
     for base in bases:
         try:
             resolve_agent([base], overrides)

@@ -72,6 +72,8 @@ IQL_DOMAIN_PRESETS: dict[str, dict[str, Any]] = {
 # except to evaluate (budget.steps counts gradient steps for them).
 PRETRAINING_ALGOS = ("iql_finetune",)
 OFFLINE_ONLY_ALGOS = ("bc",)
+# The algos sac.py learns: the ones ablation factors (RLPD's knobs: sampling, CDQ, LayerNorm, ...) apply to.
+SAC_FAMILY_ALGOS = tuple(a for a in ALGO_PRESETS if a not in (*PRETRAINING_ALGOS, *OFFLINE_ONLY_ALGOS))
 
 # Fields added after run ids were first published: left out of the run-id hash while at their default, so
 # every run planned before they existed keeps its id (and is not rerun). Add new AgentConfig / Budget fields

@@ -31,7 +31,7 @@ def test_every_level_resolves_under_every_preset(name: str, preset: str | None) 
             assert getattr(agent, field) == value, (name, levels, field)
 
 
-@pytest.mark.parametrize("algo", list(specs.ALGO_PRESETS))
+@pytest.mark.parametrize("algo", list(specs.SAC_FAMILY_ALGOS))
 def test_every_level_resolves_under_every_algo(algo: str) -> None:
     for factor in FACTORS.values():
         for overrides in factor.levels.values():
