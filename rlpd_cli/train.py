@@ -108,7 +108,7 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
         result = task.evaluate(lambda o: agents.eval_actions(agent, o), budget.eval_episodes,
                                seed=10_000 + spec.seed)
         state.last_score = float(result["normalized_score"])
-        row = {"step": step, **result, "wall_time_s": state.wall_time_s + elapsed(), "env_steps_per_s": speed.rate()}
+        row = {"step": step, **result, "wall_time_s": wall_before + elapsed(), "env_steps_per_s": speed.rate()}
         eval_log.append(row)
         speed.pause(sink.eval(row, lambda o: agents.eval_actions(agent, o)))  # video time stays out of steps/s
         if not math.isfinite(state.last_score):
