@@ -172,12 +172,15 @@ def tasks_cmd() -> None:
     from rlpd_cli.envs.registry import list_tasks
 
     table = Table(title="Tasks")
-    for col in ("task", "domain", "preset", "dataset", "local"):
+    for col in ("task", "domain", "preset", "obs", "dataset", "local"):
         table.add_column(col)
     for row in list_tasks():
-        table.add_row(row["name"], row["domain"], str(row.get("preset") or "-"), str(row.get("dataset") or "-"),
+        table.add_row(row["name"], row["domain"], str(row.get("preset") or "-"),
+                      "pixels" if row.get("pixels") else "state", str(row.get("dataset") or "-"),
                       "[green]yes[/]" if row.get("available") else "[dim]no[/]")
     console.print(table)
+    console.print("[dim]Any dm_control task: `env: dmc:DOMAIN-TASK` with `pixels: true|false` in a suite's task "
+                  "entry (pixel agents need agent.encoder: d4pg, e.g. preset: dmc_pixels).[/]")
 
 
 @app.command("config")
