@@ -272,9 +272,13 @@ def tasks_cmd(fmt: FormatOpt = "table") -> None:
     """List known tasks: domain, dataset, and whether the dataset is available locally."""
     from rlpd_cli.envs.registry import list_tasks
 
-    rows = [{"task": r["name"], "domain": r["domain"], "preset": r.get("preset"), "dataset": r.get("dataset"),
+    rows = [{"task": r["name"], "domain": r["domain"], "preset": r.get("preset"),
+             "obs": "pixels" if r.get("pixels") else "state", "dataset": r.get("dataset"),
              "local": bool(r.get("available"))} for r in list_tasks()]
     emit(console, rows, fmt, title="Tasks", style=lambda col, v: ("green" if v else "dim") if col == "local" else None)
+    if fmt == "table":
+        console.print("[dim]Any dm_control task: `env: dmc:DOMAIN-TASK` with `pixels: true|false` in a suite's task "
+                      "entry (pixel agents need agent.encoder: d4pg, e.g. preset: dmc_pixels).[/]")
 
 
 @app.command("config")
