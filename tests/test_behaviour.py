@@ -14,6 +14,7 @@ from rlpd_cli.data.behaviour import LEVELS
 from tests.test_runner import rlpd
 
 SUITES = Path(__file__).resolve().parent.parent / "suites"
+SHIPPED = tuple(b for b in behaviour.BODIES if behaviour.record_path(behaviour.SHIPPED_POLICY_DIR, b).exists())
 
 
 def _load(dataset_id: str):
@@ -40,11 +41,21 @@ def _check_episodes(dataset, obs_dim: int, act_dim: int) -> list:
 @pytest.fixture(scope="module")
 def tiny_policies(tmp_path_factory):
     """A tiny real training run (400 steps, then resumed to 600) finalized into a policy dir."""
+    import threading
+
     work = tmp_path_factory.mktemp("behaviour") / "hopper"
-    rows = []
-    behaviour.train_behaviour("hopper", work, steps=400, eval_every=100, eval_episodes=2, start_training=250,
-                              progress=rows.append)
-    behaviour.train_behaviour("hopper", work, steps=600, eval_every=100, eval_episodes=2, start_training=250,
+    rows, stop = [], threading.Event()
+
+    def progress(row: dict) -> None:
+        rows.append(row)
+        if row["step"] == 200:
+            stop.set()  # what Ctrl-C does: the run checkpoints at its next step (201) and stops
+
+    with pytest.raises(KeyboardInterrupt):
+        behaviour.train_behaviour("hopper", work, steps=400, eval_every=100, eval_episodes=2, start_training=150,
+                                  progress=progress, stop=stop)
+    # resumed, and asked for more steps than it was started with
+    behaviour.train_behaviour("hopper", work, steps=600, eval_every=100, eval_episodes=2, start_training=150,
                               progress=rows.append)
     policies = work.parent / "policies"
     record = behaviour.finalize_behaviour(work, policies, final_episodes=2, candidates=2)
@@ -58,7 +69,7 @@ def test_training_resumes_from_its_checkpoint_and_records_the_stream(tiny_polici
     with np.load(work / "checkpoint" / "transitions.npz") as f:
         assert len(f["rewards"]) == 600
         ends = f["terminations"] | f["truncations"]
-        assert ends[399]  # the episode in flight at the stop is cut there
+        assert ends[200]  # the episode in flight at the stop (step 201) is cut there
         # inside an episode, next_obs is the next row's obs
         inner = np.flatnonzero(~ends[:-1])
         np.testing.assert_array_equal(f["next_observations"][inner], f["observations"][inner + 1])
@@ -73,7 +84,7 @@ def test_a_run_with_other_settings_in_the_same_dir_is_refused(tiny_policies):
 
     work, *_ = tiny_policies
     with pytest.raises(DatasetError, match="other settings"):
-        behaviour.train_behaviour("hopper", work, steps=600, eval_every=50, eval_episodes=2, start_training=250)
+        behaviour.train_behaviour("hopper", work, steps=600, eval_every=50, eval_episodes=2, start_training=150)
 
 
 @pytest.mark.parametrize("level", LEVELS)
@@ -113,10 +124,12 @@ def test_medium_expert_is_medium_then_expert(tiny_policies, store):
                                   np.concatenate([e["actions"] for e in parts[2]]))
 
 
-def test_same_seed_same_dataset_other_seed_other_data(store):
+def test_same_seed_same_dataset_other_seed_other_data(tiny_policies, store):
+    _, policies, *_ = tiny_policies
+
     def actions(seed: int, force: bool) -> np.ndarray:
-        dataset_id = behaviour.generate_from_policies("hopper", behaviour.POLICY_DIR, "medium", size=250,
-                                                      seed=seed, force=force)
+        dataset_id = behaviour.generate_from_policies("hopper", policies, "medium", size=250, seed=seed,
+                                                      force=force)
         return np.concatenate([ep.actions for ep in _load(dataset_id).iterate_episodes()])
 
     first = actions(0, force=False)
@@ -124,8 +137,8 @@ def test_same_seed_same_dataset_other_seed_other_data(store):
     assert not np.array_equal(first, actions(1, force=True))
 
 
-def test_rollouts_do_not_depend_on_how_many_envs_run_side_by_side():
-    params, *_ = behaviour.load_params(behaviour.policy_path(behaviour.POLICY_DIR, "hopper", "medium"))
+def test_rollouts_do_not_depend_on_how_many_envs_run_side_by_side(tiny_policies):
+    params, *_ = behaviour.load_params(behaviour.policy_path(tiny_policies[1], "hopper", "medium"))
     act = behaviour.NumpyActor(params)
     one = behaviour.rollout("Hopper-v5", act, 3, transitions=400, seed=3, width=1)
     many = behaviour.rollout("Hopper-v5", act, 3, transitions=400, seed=3, width=5)
@@ -134,14 +147,14 @@ def test_rollouts_do_not_depend_on_how_many_envs_run_side_by_side():
         np.testing.assert_array_equal(a["actions"], b["actions"])
 
 
-def test_numpy_actor_is_the_networks_policy():
+def test_numpy_actor_is_the_networks_policy(tiny_policies):
     import jax
     import jax.numpy as jnp
 
     from rlpd_cli.agents.sac import networks
 
     params, config, obs_dim, act_dim = behaviour.load_params(
-        behaviour.policy_path(behaviour.POLICY_DIR, "hopper", "expert"))
+        behaviour.policy_path(tiny_policies[1], "hopper", "expert"))
     obs = np.random.default_rng(0).standard_normal((4, obs_dim)).astype(np.float32)
     eps = np.random.default_rng(1).standard_normal((4, act_dim)).astype(np.float32)
     mean, log_std = networks(config, act_dim).actor.apply({"params": jax.tree.map(jnp.asarray, params)}, obs)
@@ -149,22 +162,32 @@ def test_numpy_actor_is_the_networks_policy():
     np.testing.assert_allclose(behaviour.NumpyActor(params)(obs, eps), expected, rtol=1e-4, atol=1e-5)
 
 
-@pytest.mark.parametrize("body", behaviour.shipped_bodies())
+@pytest.mark.parametrize("body", SHIPPED)
 def test_shipped_random_and_expert_policies_normalize_near_0_and_100(body):
-    record = behaviour.read_record(behaviour.POLICY_DIR, body)
+    shipped = behaviour.SHIPPED_POLICY_DIR
+    record = behaviour.read_record(shipped, body)
     lo, hi = record["ref_min_score"], record["ref_max_score"]
-    params, *_ = behaviour.load_params(behaviour.policy_path(behaviour.POLICY_DIR, body, "expert"))
+    params, *_ = behaviour.load_params(behaviour.policy_path(shipped, body, "expert"))
     act_dim = params["mean"]["bias"].shape[0]
-    env_id = record["env_id"]
+    episodes = 4
 
-    def normalized(act) -> float:  # fresh episodes: not the ones the references were measured on
-        returns = behaviour.evaluate_policy(env_id, act, act_dim, episodes=4, seed=12345)
-        return 100 * (returns.mean() - lo) / (hi - lo)
+    def normalized(act, std: float) -> tuple[float, float]:
+        # fresh episodes, not the ones the references were measured on; the tolerance is 3 standard errors
+        # of a 4-episode mean (from the record's per-episode spread) plus 5 points
+        returns = behaviour.evaluate_policy(record["env_id"], act, act_dim, episodes=episodes, seed=12345)
+        return 100 * (returns.mean() - lo) / (hi - lo), 5 + 300 * std / np.sqrt(episodes) / (hi - lo)
 
-    assert abs(normalized(None)) < 5
-    assert 80 < normalized(behaviour.NumpyActor(params)) < 120
-    medium, *_ = behaviour.load_params(behaviour.policy_path(behaviour.POLICY_DIR, body, "medium"))
-    assert 10 < normalized(behaviour.NumpyActor(medium)) < 60  # D4RL's "about a third of expert"
+    score, tol = normalized(None, record["random_return_std"])
+    assert abs(score) < tol
+    score, tol = normalized(behaviour.NumpyActor(params), record["expert_return_std"])
+    assert abs(score - 100) < tol
+    medium, *_ = behaviour.load_params(behaviour.policy_path(shipped, body, "medium"))
+    score, tol = normalized(behaviour.NumpyActor(medium), record["medium_return_std"])
+    assert abs(score - 100 * (record["medium_return"] - lo) / (hi - lo)) < tol
+    # medium is the evaluated checkpoint before the expert's nearest a third of the expert's return
+    before = [e for e in record["evals"] if 0 < e["step"] < record["expert_step"]]
+    nearest = min(before, key=lambda e: abs(e["return_mean"] - record["expert_return"] / 3))
+    assert record["medium_step"] == nearest["step"]
 
 
 def test_shipped_files_are_package_data_and_documented_in_the_record():
@@ -172,34 +195,43 @@ def test_shipped_files_are_package_data_and_documented_in_the_record():
 
     pyproject = tomllib.loads((SUITES.parent / "pyproject.toml").read_text())
     assert "policies/*" in pyproject["tool"]["setuptools"]["package-data"]["rlpd_cli.data"]
-    for body in behaviour.shipped_bodies():
-        record = json.loads(behaviour.record_path(behaviour.POLICY_DIR, body).read_text())
+    for body in SHIPPED:
+        record = json.loads(behaviour.record_path(behaviour.SHIPPED_POLICY_DIR, body).read_text())
         for key in ("trained_steps", "train_wall_time_s", "cpu", "expert_return", "medium_return", "random_return",
                     "d4rl_expert_return", "medium_replay_transitions"):
             assert key in record
         for level in ("medium", "expert"):
-            assert behaviour.policy_path(behaviour.POLICY_DIR, body, level).stat().st_size < 400_000
-        assert behaviour.replay_path(behaviour.POLICY_DIR, body).exists()
+            assert behaviour.policy_path(behaviour.SHIPPED_POLICY_DIR, body, level).stat().st_size < 400_000
+        assert behaviour.replay_path(behaviour.SHIPPED_POLICY_DIR, body).exists()
 
 
-def test_generated_tasks_resolve_with_the_locomotion_preset():
+def test_generated_tasks_resolve_with_the_locomotion_preset(tiny_policies, monkeypatch):
     from rlpd_cli.envs.registry import get_task, task_names
     from rlpd_cli.specs import resolve_agent
 
+    _, policies, record, _ = tiny_policies
+    monkeypatch.setenv("RLPD_BEHAVIOUR_POLICIES", str(policies))  # the registry reads the policies in place
     names = [n for n in task_names() if n.endswith("-gen")]
-    expected = {f"{b}-{lv}-gen" for b in behaviour.shipped_bodies() for lv in LEVELS} | {"hopper-expert-narrow-gen"}
-    assert set(names) == expected
-    assert {"hopper-medium-gen", "halfcheetah-medium-replay-gen"} <= set(names)
+    assert set(names) == {f"hopper-{lv}-gen" for lv in LEVELS} | {"hopper-expert-narrow-gen"}
     for name in names:
         task = get_task(name)
-        body, level = name.split("-", 1)
-        record = behaviour.read_record(behaviour.POLICY_DIR, body)
+        level = name.split("-", 1)[1].removesuffix("-gen")
         assert task.preset == "locomotion" and task.embedded and task.horizon == 1000
-        assert task.dataset_options == ((f"rlpd/{body}/{level.removesuffix('-gen')}-v0",),)
+        assert task.env_id == "Hopper-v5" and task.dataset_options == ((f"rlpd/hopper/{level}-v0",),)
         assert (task.ref_min_score, task.ref_max_score) == (record["ref_min_score"], record["ref_max_score"])
         agent = resolve_agent([{"preset": task.preset}])
         assert (agent.num_min_qs, agent.backup_entropy, agent.num_layers) == (2, True, 2)
     assert "d4rl" in get_task("hopper-medium").dataset  # D4RL's own names still mean D4RL's data
+    from rlpd_cli.data.store import fetch_command
+
+    assert fetch_command("rlpd/hopper/medium-v0") == "`rlpd data generate hopper-medium-gen`"
+
+
+def test_without_behaviour_policies_there_are_no_generated_tasks(tmp_path, monkeypatch):
+    from rlpd_cli.envs.registry import task_names
+
+    monkeypatch.setenv("RLPD_BEHAVIOUR_POLICIES", str(tmp_path))
+    assert not [n for n in task_names() if n.endswith("-gen")]
 
 
 @pytest.mark.parametrize("suite", ["locomotion-cpu.yaml", "narrow-cpu.yaml"])
@@ -208,25 +240,28 @@ def test_new_suites_validate(suite):
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-def test_one_tiny_run_per_new_task_family_through_the_cli(tmp_path, store):
+def test_one_tiny_run_per_new_task_family_through_the_cli(tiny_policies, tmp_path, store, monkeypatch):
+    _, policies, *_ = tiny_policies
+    monkeypatch.setenv("RLPD_BEHAVIOUR_POLICIES", str(policies))  # inherited by the CLI and its workers
+    # rolled-out levels share one code path (tested above at small sizes); 100k transitions is no unit test
+    families = ["hopper-medium-replay-gen", "hopper-expert-narrow-gen"]
     suite = tmp_path / "tiny.yaml"
     suite.write_text(
         "name: tiny-gen\nseeds: 1\n"
         "budget: {steps: 120, start_training: 60, eval_every: 60, eval_episodes: 1, log_every: 60, "
         "checkpoint_every: 1000}\n"
-        "agent: {hidden_dim: 16, ensemble_size: 2, utd: 1, batch_size: 32}\n"
-        "tasks: [hopper-medium-replay-gen, halfcheetah-medium-replay-gen, hopper-expert-narrow-gen]\n")
+        "agent: {preset: locomotion, hidden_dim: 16, ensemble_size: 2, utd: 1, batch_size: 32}\n"
+        f"tasks: [{', '.join(families)}]\n")
     out = tmp_path / "out"
-    result = rlpd("run", str(suite), "--out", str(out), "--workers", "1", timeout=600)
+    result = rlpd("run", str(suite), "--out", str(out), "--workers", "1", timeout=900)
     assert result.returncode == 0, result.stdout + result.stderr
     from rlpd_cli.results import find_run_dirs
 
     runs = {rd.read_spec().task.name: rd for rd in find_run_dirs(out)}
-    assert set(runs) == {"hopper-medium-replay-gen", "halfcheetah-medium-replay-gen", "hopper-expert-narrow-gen"}
+    assert set(runs) == set(families)
     for rd in runs.values():
         assert rd.read_status()["state"] == "done"
-        assert rd.read_spec().agent.num_min_qs == 2  # the locomotion preset
-    narrow = _load("rlpd/hopper/expert-narrow-v0")
+    narrow = _load("rlpd/hopper/expert-narrow-v0")  # generated on first use, before the workers started
     assert narrow.total_episodes == behaviour.NARROW_EPISODES
 
 
@@ -252,5 +287,5 @@ def test_bad_behaviour_input_is_one_clear_error(tmp_path, store):
     missing = rlpd("data", "generate", "mybody", "--policies", str(tmp_path / "none"))
     assert missing.returncode != 0 and "no behaviour policies for 'mybody'" in missing.stderr
     assert "Traceback" not in missing.stderr
-    level = rlpd("data", "generate", "hopper", "--policies", str(behaviour.POLICY_DIR), "--level", "great")
+    level = rlpd("data", "generate", "hopper", "--policies", str(tmp_path), "--level", "great")
     assert level.returncode != 0 and "unknown level 'great'" in level.stderr

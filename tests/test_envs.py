@@ -33,7 +33,8 @@ def test_registry_has_the_papers_tasks_and_the_embedded_ones():
               "pointmaze-umaze", "pointmaze-medium", "pointmaze-large", "pointmaze-umaze-expert",
               "pointmaze-medium-expert"]:
         assert n in names
-    assert sum(n.split("-")[0] in ("halfcheetah", "hopper", "walker2d") for n in names) == 12
+    d4rl = [n for n in names if n.split("-")[0] in ("halfcheetah", "hopper", "walker2d") and not n.endswith("-gen")]
+    assert len(d4rl) == 12  # the generated `-gen` tasks are tested in test_behaviour.py
     for row in list_tasks():
         assert row["preset"] is None or row["preset"] in DOMAIN_PRESETS
         assert set(row) >= {"name", "domain", "dataset", "available", "preset"}

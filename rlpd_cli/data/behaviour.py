@@ -25,6 +25,14 @@ it, before the expert), re-evaluates them and the uniform policy on more episode
 files `policies/<body>-{medium,expert}.msgpack`, `<body>-medium-replay.npz` and `<body>.json` (the record:
 reference scores, cost, chosen steps). Generating a dataset then only reads these files.
 
+Narrow demonstrations (`rlpd/hopper/expert-narrow-v0`, task `hopper-expert-narrow-gen`): 15 stochastic
+episodes of the Hopper expert, ~15k transitions on one state manifold, the Adroit/AntMaze regime of the
+paper's Fig. 7 (few expert demonstrations, high UTD) on a body a CPU can run. Hopper rather than
+HalfCheetah, because Hopper ends an episode when it falls: an action the data never shows that the critic
+over-values leads off the manifold and terminates, so over-estimation costs score at once, which is where
+LayerNorm's bounded extrapolation should matter for the score and not only for q_max. (A sparse-reward
+variant would add a second change, the reward, to a comparison meant to isolate the data's width.)
+
 Import-light: jax, gymnasium and minari are imported inside functions.
 """
 
@@ -33,9 +41,11 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
+import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -43,7 +53,14 @@ import numpy as np
 
 from rlpd_cli.errors import DatasetError
 
-POLICY_DIR = Path(__file__).with_name("policies")
+# The shipped behaviour policies; $RLPD_BEHAVIOUR_POLICIES points the registry at another such dir (e.g. the
+# --policies of your own `rlpd data train-behaviour hopper`), read when the tasks are resolved.
+SHIPPED_POLICY_DIR = Path(__file__).with_name("policies")
+
+
+def policy_dir() -> Path:
+    env = os.environ.get("RLPD_BEHAVIOUR_POLICIES")
+    return Path(env).expanduser() if env else SHIPPED_POLICY_DIR
 LEVELS = ("random", "medium", "medium-replay", "expert", "medium-expert")
 HORIZON = 1000  # gymnasium's time limit for these bodies (and D4RL's)
 
@@ -178,14 +195,16 @@ def evaluate_policy(env_id: str, act: Callable | None, act_dim: int, episodes: i
 
 def train_behaviour(body: str, work_dir: Path, steps: int | None = None, env_id: str | None = None, seed: int = 0,
                     eval_every: int = 5_000, eval_episodes: int = 5, start_training: int = 5_000,
-                    progress: Callable[[dict[str, Any]], None] | None = None) -> Path:
+                    progress: Callable[[dict[str, Any]], None] | None = None,
+                    stop: threading.Event | None = None) -> Path:
     """Train (or resume) the behaviour SAC of `body` in `work_dir`; returns work_dir.
 
     `body` is a key of BODIES, or any name together with `env_id` (a gymnasium id with Box observations
     and bounded Box actions): the same code path makes datasets for your own env.
 
-    Resumable: a checkpoint is written at every evaluation; running again continues from it (the episode
-    in flight at the checkpoint is cut there, marked truncated). `progress` gets one dict per evaluation.
+    Resumable: a checkpoint is written at every evaluation and on Ctrl-C / SIGTERM; running again continues
+    from it (the episode in flight at the stop is cut there, marked truncated). `progress` gets one dict per
+    evaluation. `stop` (set from anywhere) stops the run the same way as Ctrl-C.
     """
     import jax
 
@@ -250,12 +269,22 @@ def train_behaviour(body: str, work_dir: Path, steps: int | None = None, env_id:
         ckpt.save(agent, buffer, rng, state)
         os.replace(tmp_stream, ckpt.path / "transitions.npz")
 
+    (work_dir / "done.json").unlink(missing_ok=True)
     if state.step == 0:
         evaluate(0)
     actor = NumpyActor(jax.device_get(agent.actor.params))
     obs, _ = env.reset(seed=seed * 1_000_003 + state.episodes)
+    # Ctrl-C / SIGTERM only set a flag, checked between steps: raising inside `agents.update` could land
+    # after the agent's buffers were donated, with nothing valid left to checkpoint (see train.py).
+    stop = stop or threading.Event()
+    handlers = {}
+    if threading.current_thread() is threading.main_thread():
+        handlers = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         while state.step < steps:
+            if stop.is_set():
+                checkpoint()
+                raise KeyboardInterrupt("stop requested")
             state.step += 1
             if state.step <= start_training:
                 action = rng.uniform(-1.0, 1.0, size=act_dim).astype(np.float32)
@@ -276,9 +305,9 @@ def train_behaviour(body: str, work_dir: Path, steps: int | None = None, env_id:
             if state.step % eval_every == 0 or state.step == steps:
                 evaluate(state.step)
                 checkpoint()
-    except KeyboardInterrupt:
-        checkpoint()
-        raise
+    finally:
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
     (work_dir / "done.json").write_text(json.dumps({"steps": state.step, "wall_time_s": state.wall_time_s}))
     return work_dir
 
@@ -477,7 +506,13 @@ def finalize_behaviour(work_dir: Path, policy_dir: Path, final_episodes: int = 1
     meta = json.loads(meta_path.read_text())
     evals = [e for e in read_evals(work_dir) if e["step"] > 0]
     snap = work_dir / "snapshots"
-    evals = [e for e in evals if (snap / f"actor-{e['step']:07d}.msgpack").exists()]
+    stream_file = work_dir / "checkpoint" / "transitions.npz"
+    if not stream_file.exists():
+        raise DatasetError(f"{work_dir}: the training stream (checkpoint/transitions.npz) is missing")
+    with np.load(stream_file) as f:
+        recorded = len(f["rewards"])
+    # a snapshot written after the last checkpoint (a kill in between) has no medium-replay stream behind it
+    evals = [e for e in evals if e["step"] <= recorded and (snap / f"actor-{e['step']:07d}.msgpack").exists()]
     if len(evals) < 2:
         raise DatasetError(f"{work_dir}: fewer than two evaluated snapshots; train longer")
     name, env_id = meta["body"], meta["env_id"]
@@ -505,9 +540,6 @@ def finalize_behaviour(work_dir: Path, policy_dir: Path, final_episodes: int = 1
     policy_dir.mkdir(parents=True, exist_ok=True)
     for level, step in (("medium", medium_step), ("expert", expert_step)):
         shutil.copyfile(snap / f"actor-{step:07d}.msgpack", policy_path(policy_dir, name, level))
-    stream_file = work_dir / "checkpoint" / "transitions.npz"
-    if not stream_file.exists():
-        raise DatasetError(f"{work_dir}: the training stream (checkpoint/transitions.npz) is missing")
     with np.load(stream_file) as f:
         stream = {k: f[k][:medium_step] for k in Transitions.KEYS}
     stream["truncations"][-1] |= ~stream["terminations"][-1]  # the buffer is cut at the medium point
@@ -517,12 +549,13 @@ def finalize_behaviour(work_dir: Path, policy_dir: Path, final_episodes: int = 1
         rewards=stream["rewards"], terminations=stream["terminations"], truncations=stream["truncations"],
         final_observations=stream["next_observations"][ends])
     done = json.loads((work_dir / "done.json").read_text()) if (work_dir / "done.json").exists() else None
-    all_evals = read_evals(work_dir)
+    loop = json.loads((work_dir / "checkpoint" / "loop.json").read_text())
+    all_evals = [e for e in read_evals(work_dir) if e["step"] <= recorded]
     record = {
         "body": name, "env_id": env_id, "algorithm": "SAC (rlpd `sac` preset, 2x256, UTD 1, target entropy -|A|)",
-        "seed": meta["seed"], "trained_steps": max(e["step"] for e in all_evals),
+        "seed": meta["seed"], "trained_steps": recorded,
         "planned_steps": meta["steps"], "finished": done is not None,
-        "train_wall_time_s": max(e["wall_time_s"] for e in all_evals), "cpu": _cpu_name(),
+        "train_wall_time_s": loop["wall_time_s"], "cpu": _cpu_name(),
         "expert_step": expert_step, "medium_step": medium_step,
         "expert_return": float(expert_returns.mean()), "expert_return_std": float(expert_returns.std()),
         "medium_return": float(medium_returns.mean()), "medium_return_std": float(medium_returns.std()),
@@ -580,7 +613,7 @@ class LocomotionDataset:
     level: str  # random | medium | medium-replay | expert | medium-expert | expert-narrow
     size: int  # transitions per rolled-out part (episodes for expert-narrow); medium-replay: the whole buffer
     seed: int = 0
-    policy_dir: Path = POLICY_DIR
+    policy_dir: Path = field(default_factory=policy_dir)
 
     @property
     def dataset_id(self) -> str:
@@ -604,8 +637,8 @@ NARROW_BODY = "hopper"
 
 
 def shipped_bodies() -> tuple[str, ...]:
-    """The bodies whose behaviour policies ship with the package (their record is in POLICY_DIR)."""
-    return tuple(b for b in BODIES if record_path(POLICY_DIR, b).exists())
+    """The bodies with behaviour policies in `policy_dir()` (the shipped ones unless overridden)."""
+    return tuple(b for b in BODIES if record_path(policy_dir(), b).exists())
 
 
 def generated_datasets() -> dict[str, LocomotionDataset]:

@@ -1,7 +1,7 @@
 """Embedded datasets: a scripted PointMaze expert written out as real Minari datasets.
 
 (The locomotion datasets `rlpd/<body>/<level>-v0`, rolled out from shipped SAC behaviour policies, are
-defined in behaviour.py and listed in `EMBEDDED` too: every embedded dataset has a `write` method.)
+defined in behaviour.py; `all_embedded()` lists both kinds, and each has a `write` method.)
 
 The quickstart needs offline data without a download, so we generate it. The expert runs a BFS over the
 maze cells (`env.unwrapped.maze.maze_map`) toward the goal cell and PD-controls the ball to the centre of
@@ -58,7 +58,7 @@ class EmbeddedDataset:
         return write_embedded(self, dataset_id, progress)
 
 
-EMBEDDED: dict[str, EmbeddedDataset | LocomotionDataset] = {d.dataset_id: d for d in (
+EMBEDDED: dict[str, EmbeddedDataset] = {d.dataset_id: d for d in (
     # Sizes keep first-use generation to seconds on one core (~20k env steps/s).
     EmbeddedDataset("rlpd/pointmaze-umaze-diverse-v0", "umaze", "diverse", 50_000),
     EmbeddedDataset("rlpd/pointmaze-medium-diverse-v0", "medium", "diverse", 150_000),
@@ -68,16 +68,18 @@ EMBEDDED: dict[str, EmbeddedDataset | LocomotionDataset] = {d.dataset_id: d for 
 )}
 
 
-# The D4RL-style locomotion datasets rolled out from the shipped SAC behaviour policies (behaviour.py).
-EMBEDDED.update(generated_datasets())
+def all_embedded() -> dict[str, EmbeddedDataset | LocomotionDataset]:
+    """EMBEDDED plus the D4RL-style locomotion datasets of the behaviour policies in place (behaviour.py)."""
+    return {**EMBEDDED, **generated_datasets()}
 
 
 def find_embedded(name: str) -> EmbeddedDataset | LocomotionDataset | None:
     """By dataset id ('rlpd/pointmaze-umaze-diverse-v0'), short name ('pointmaze-umaze-diverse') or the
     name of the task that uses it ('pointmaze-umaze')."""
-    if name in EMBEDDED:
-        return EMBEDDED[name]
-    return next((d for d in EMBEDDED.values() if name in (d.name, d.task)), None)
+    every = all_embedded()
+    if name in every:
+        return every[name]
+    return next((d for d in every.values() if name in (d.name, d.task)), None)
 
 
 def plain_map(maze_map: list[list]) -> list[list]:

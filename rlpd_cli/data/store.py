@@ -21,7 +21,7 @@ import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from rlpd_cli.data.generate import EMBEDDED, find_embedded
+from rlpd_cli.data.generate import all_embedded, find_embedded
 from rlpd_cli.data.offline import RawEpisodes, cached_episodes, concat_episodes
 from rlpd_cli.data.sources import minari_data_path, read_d4rl_hdf5, read_minari
 from rlpd_cli.errors import DatasetError
@@ -179,7 +179,8 @@ def list_datasets(known: Sequence[str] = ()) -> list[dict]:
         from rlpd_cli.envs.registry import known_dataset_refs
 
         known = known_dataset_refs()
-    ids = list(dict.fromkeys([*known, *EMBEDDED]))
+    embedded = all_embedded()
+    ids = list(dict.fromkeys([*known, *embedded]))
     root = datasets_root()
     if root.is_dir():
         for meta in root.rglob("metadata.json"):
@@ -196,7 +197,7 @@ def list_datasets(known: Sequence[str] = ()) -> list[dict]:
             "size_mb": round(_size_mb(path), 2) if path is not None else None,
             "path": str(path) if path is not None else where_looked(ref),
             "episodes": _episodes(ref, path) if path is not None else None,
-            "source": "embedded" if ref in EMBEDDED else ("d4rl" if ref.startswith("d4rl/") else "minari"),
+            "source": "embedded" if ref in embedded else ("d4rl" if ref.startswith("d4rl/") else "minari"),
         })
     return rows
 
@@ -281,7 +282,7 @@ def generate_dataset(name: str, progress: Callable[[int, int], None] | None = No
     """
     spec = find_embedded(name)
     if spec is None:
-        names = ", ".join(d.name for d in EMBEDDED.values())
+        names = ", ".join(d.name for d in all_embedded().values())
         raise DatasetError(f"no embedded dataset named {name!r}", hint=f"embedded datasets: {names}")
     return generate_spec(spec, progress, force)
 

@@ -127,10 +127,10 @@ def _registered(name: str) -> Task:
             notes="human + cloned (BC rollouts) demos; reward success - 1")
     generated = _generated_tasks()
     if name in generated:
-        from rlpd_cli.data.behaviour import BODIES, POLICY_DIR, read_record
+        from rlpd_cli.data.behaviour import BODIES, policy_dir, read_record
 
         body, dataset_id = generated[name]
-        record = read_record(POLICY_DIR, body)
+        record = read_record(policy_dir(), body)
         narrow = name.endswith("-expert-narrow-gen")
         return Task(
             name=name, domain="locomotion", preset="locomotion", env_id=BODIES[body].env_id, horizon=1000,
