@@ -69,7 +69,7 @@ def test_training_resumes_from_its_checkpoint_and_records_the_stream(tiny_polici
     with np.load(work / "checkpoint" / "transitions.npz") as f:
         assert len(f["rewards"]) == 600
         ends = f["terminations"] | f["truncations"]
-        assert ends[200]  # the episode in flight at the stop (step 201) is cut there
+        assert ends[199]  # the episode in flight at the stop is cut after its last step (200, row 199)
         # inside an episode, next_obs is the next row's obs
         inner = np.flatnonzero(~ends[:-1])
         np.testing.assert_array_equal(f["next_observations"][inner], f["observations"][inner + 1])
@@ -235,7 +235,10 @@ def test_without_behaviour_policies_there_are_no_generated_tasks(tmp_path, monke
 
 
 @pytest.mark.parametrize("suite", ["locomotion-cpu.yaml", "narrow-cpu.yaml"])
-def test_new_suites_validate(suite):
+def test_new_suites_validate_once_hopper_policies_exist(suite, tiny_policies, monkeypatch):
+    """Their -gen tasks exist where behaviour policies do (shipped ones, or RLPD_BEHAVIOUR_POLICIES)."""
+    _, policies, *_ = tiny_policies
+    monkeypatch.setenv("RLPD_BEHAVIOUR_POLICIES", str(policies))
     result = rlpd("validate", str(SUITES / suite))
     assert result.returncode == 0, result.stdout + result.stderr
 

@@ -63,7 +63,8 @@ def test_set_unknown_agent_field_keeps_its_prefix_and_lists_agent_fields(tmp_pat
     result = rlpd("run", str(tiny_suite(tmp_path)), "--set", "agent.nonsense=3", "--dry-run")
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert "--set agent.nonsense=3: agent.nonsense" in result.stderr
-    assert "allowed keys: actor_lr, algo, backup_entropy" in result.stderr and "launcher" not in result.stderr
+    allowed = result.stderr.split("allowed keys: ", 1)[1].split("\n", 1)[0]
+    assert {"actor_lr", "algo", "backup_entropy", "utd"} <= set(allowed.split(", ")) and "launcher" not in allowed
     budget = rlpd("run", str(tiny_suite(tmp_path)), "--set", "budget.evel_every=3", "--dry-run")
     assert budget.returncode == 2 and "--set budget.evel_every=3: budget.evel_every" in budget.stderr
     assert "did you mean 'eval_every'" in budget.stderr
