@@ -128,7 +128,7 @@ def test_video_decodes_with_one_frame_per_step_of_its_episode(tracked):
     import imageio.v2 as imageio
 
     with imageio.get_reader(path) as reader:
-        first, *_, last = list(reader)
+        first = reader.get_data(0)
     assert first.shape == (192, 192, 3) and first.std() > 1  # a rendered maze, not a blank frame
     status = rd.read_status()
     assert status["latest_video"] == "videos/step_300.mp4" and status["video_time_s"] > 0
