@@ -7,7 +7,7 @@
 name: quickstart
 description: PointMaze Medium from a generated scripted-expert dataset - RLPD vs online vs SACfD
 seeds: 2
-budget: {steps: 6000, start_training: 1000, eval_every: 500, eval_episodes: 10, log_every: 250, checkpoint_every: 2000}
+budget: {steps: 8000, start_training: 1000, eval_every: 500, eval_episodes: 10, log_every: 250, checkpoint_every: 2000}
 agent:
   hidden_dim: 64          # 2 x 64 instead of 2 x 256: CPU-sized (STACK.md)
   num_layers: 2
