@@ -296,12 +296,8 @@ def update(agent: Agent, batch: Batch) -> tuple[Agent, dict[str, jax.Array]]:
     actor, temperature, actor_info = actor_step(nets, config, actor, agent.temperature, critic.params,
                                                 last, actor_key)
     metrics = {
-        "critic_loss": infos["critic_loss"].mean(),
-        "q_mean": infos["q_mean"].mean(),
-        "q_max": infos["q_max"].max(),
-        "target_q_mean": infos["target_q_mean"].mean(),
-        **{k: (infos[k].max() if k.startswith("q_max") else infos[k].mean())
-           for k in infos if k.endswith(("_online", "_offline"))},
+        # over the U critic steps: the largest Q of any step, the mean of everything else
+        **{k: (v.max() if k.startswith("q_max") else v.mean()) for k, v in infos.items()},
         **actor_info,
     }
     new_agent = agent.replace(actor=actor, critic=critic, target_critic=target, temperature=temperature, rng=rng,
