@@ -31,13 +31,14 @@ def pin_cpus(cpus: list[int] | None) -> None:
 
 
 def configure_xla() -> None:
-    """Flags that must be set before jax is imported."""
+    """Flags that must be set before JAX's backend starts (its first computation), and the compile cache."""
     # Several workers may share one GPU: do not let the first one grab 75 % of its memory.
     os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
-    from rlpd_cli.agents.xla_flags import apply_cpu_xla_flags  # no jax import: safe before jax starts
+    from rlpd_cli.agents.xla_flags import apply_compile_cache, apply_cpu_xla_flags  # no jax import here
 
     apply_cpu_xla_flags()
+    apply_compile_cache()
 
 
 def run_worker(run_path: Path) -> int:

@@ -2,11 +2,12 @@
 # RLPD against IQL + fine-tuning (Kostrikov et al. 2022), which pre-trains offline for budget.pretrain_steps
 # gradient steps (logged at negative steps) and then fine-tunes online with the offline data in its replay
 # buffer, and BC on the same data (its budget.steps are gradient steps). PointMaze Medium with the embedded
-# generated scripted-expert dataset (`rlpd data generate pointmaze-medium`). RLPD is the quickstart agent.
+# generated scripted-expert dataset (`rlpd data generate pointmaze-medium`). RLPD is the quickstart agent at
+# batch 256, over the quickstart's 8,000 env steps (its dip after solving recovers by 7.5k: docs/results.md 1b).
 name: prior-sota
 description: PointMaze Medium - RLPD vs IQL + fine-tuning vs BC
 seeds: 5
-budget: {steps: 6000, start_training: 1000, eval_every: 500, eval_episodes: 10, log_every: 250,
+budget: {steps: 8000, start_training: 1000, eval_every: 500, eval_episodes: 10, log_every: 250,
          checkpoint_every: 2000, pretrain_steps: 20000, pretrain_eval_every: 4000}
 agent:
   hidden_dim: 64          # the quickstart's CPU-sized widths (STACK.md)

@@ -7,6 +7,18 @@ import os
 import pytest
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _compile_cache(tmp_path_factory):
+    """Workers started by tests share one fresh compilation cache, never the user's ~/.cache/rlpd/xla."""
+    previous = os.environ.get("RLPD_COMPILE_CACHE")
+    os.environ["RLPD_COMPILE_CACHE"] = str(tmp_path_factory.mktemp("xla_cache"))
+    yield
+    if previous is None:
+        os.environ.pop("RLPD_COMPILE_CACHE", None)
+    else:
+        os.environ["RLPD_COMPILE_CACHE"] = previous
+
+
 @pytest.fixture(scope="session")
 def _embedded_store(tmp_path_factory):
     from rlpd_cli.data.store import generate_dataset

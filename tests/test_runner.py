@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import signal
@@ -13,8 +14,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from rich.console import Console
 from typer.testing import CliRunner
 
+from rlpd_cli import runner
 from rlpd_cli.cli import app
 from rlpd_cli.results import EVAL_COLUMNS, TRAIN_COLUMNS, find_run_dirs
 
@@ -94,6 +97,45 @@ def test_two_runs_through_real_workers_then_rerun_skips(tmp_path, minari_store):
                                        "--set", "agent.utd=1"])
     assert changed.exit_code == 0, changed.output
     assert len(list(find_run_dirs(out))) == 3  # a changed config is a new run dir, the old one is kept
+
+
+def test_workers_get_runs_seed_major(tmp_path, minari_store):
+    from rlpd_cli.launch import launch
+
+    suite = runner.load(tiny_suite(tmp_path, variants="rlpd: {}\n  online: {algo: online}", seeds=2), [])
+    runs = runner.plan(suite, tmp_path / "out")
+    assert [(r.spec.variant, r.spec.seed) for r in runs] == [("rlpd", 0), ("rlpd", 1), ("online", 0), ("online", 1)]
+    handed: list[tuple[str, int]] = []
+
+    def backend(todo, view):
+        handed.extend((r.spec.variant, r.spec.seed) for r in todo)
+        return True
+
+    launch(runs, backend, console=Console(file=io.StringIO()))
+    assert handed == [("rlpd", 0), ("online", 0), ("rlpd", 1), ("online", 1)]
+
+
+def test_later_runs_of_a_config_load_its_programs_from_the_compile_cache(tmp_path, minari_store, monkeypatch):
+    cache = tmp_path / "xla"
+    monkeypatch.setenv("RLPD_COMPILE_CACHE", str(cache))
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+    out = tmp_path / "out"
+    suite = tiny_suite(tmp_path, steps=200)
+    first = CliRunner().invoke(app, ["run", str(suite), "--out", str(out), "--workers", "1"])
+    assert first.exit_code == 0, first.output
+    (host_dir,) = cache.iterdir()  # one directory per host CPU type
+    entries = {p.name for p in host_dir.iterdir() if p.name.endswith("-cache")}
+    assert len(entries) >= 3  # update, acting, evaluation at least
+    second = CliRunner().invoke(app, ["run", str(suite), "--out", str(out), "--workers", "1", "--seeds", "2"])
+    assert second.exit_code == 0, second.output
+    assert "1 finished run(s) skipped" in second.output
+    # seed 1 is the same programs with other data: every one of them came from the cache, none was added
+    assert {p.name for p in host_dir.iterdir() if p.name.endswith("-cache")} == entries
+
+    monkeypatch.setenv("RLPD_COMPILE_CACHE", "off")
+    from rlpd_cli.agents.xla_flags import compile_cache_dir
+
+    assert compile_cache_dir() is None
 
 
 def test_sigkilled_worker_is_failed_and_the_other_run_finishes(tmp_path, minari_store):
@@ -225,7 +267,6 @@ def test_csv_log_appends_in_the_files_own_columns(tmp_path):
 
 
 def test_verdict_says_whether_the_best_variants_ci_is_clear_of_the_others(tmp_path):
-    from rlpd_cli import runner
     from rlpd_cli.plan import PlannedRun
     from rlpd_cli.report.synthetic import write_run
 

@@ -96,11 +96,21 @@ def launch(runs: list[PlannedRun], backend: Backend, *, force: bool = False,
     if todo:
         view = ProgressView(todo, console)
         with view:
-            completed = backend(todo, view)
+            completed = backend(start_order(todo), view)
         result.interrupted = not completed
     for run in todo:
         result.by_state.setdefault(run.run_dir.state, []).append(run)
     return result
+
+
+def start_order(runs: list[PlannedRun]) -> list[PlannedRun]:
+    """The order runs are handed to workers: seed-major (every task x variant of seed 0, then seed 1, ...).
+
+    A comparison across variants is readable after the first round, and the first seed of each config
+    compiles its programs while the others load them from the compile cache (agents/xla_flags.py): with
+    plan order (variant-major), two workers would start two seeds of one variant and both compile it.
+    """
+    return sorted(runs, key=lambda run: run.spec.seed)  # stable: plan order within a seed
 
 
 def local_backend(workers: int, cpus: list[int] | None = None) -> Backend:
