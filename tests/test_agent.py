@@ -272,6 +272,11 @@ def test_sample_and_eval_actions_shapes_bounds_and_keys():
     assert not np.allclose(a_batch, other)
     np.testing.assert_array_equal(eval_actions(agent, obs), eval_actions(agent3, obs))
     assert eval_actions(agent, obs[0]).shape == (ACT,)
+    # host (numpy, float64 too) and device observations give the very same actions
+    for given in (obs.astype(np.float64), jnp.asarray(obs)):
+        np.testing.assert_array_equal(eval_actions(agent, given), eval_actions(agent, obs))
+        np.testing.assert_array_equal(sample_actions(agent2, given)[1], a_batch)
+        np.testing.assert_array_equal(eval_actions(agent, given[0]), eval_actions(agent, obs[0]))
 
 
 def test_default_target_entropy_and_initial_temperature():

@@ -324,8 +324,12 @@ def _mode(config: AgentConfig, act_dim: int, actor_params: Params, observations:
     return jnp.tanh(mean)
 
 
-def _as_batch(observations: np.ndarray | jax.Array, obs_dim: int | tuple[int, ...]) -> tuple[jax.Array, bool]:
-    obs = jnp.asarray(observations, jnp.float32)
+def _as_batch(observations: np.ndarray | jax.Array, obs_dim: int | tuple[int, ...]) -> tuple[np.ndarray | jax.Array, bool]:
+    """float32 [N, ...] observations and whether one was given. Host arrays stay numpy: the jitted call moves
+    them to the device itself, ≈ 6× cheaper than jnp.asarray plus a jax-side [None] (210 vs 34 µs per action on
+    the quickstart actor, benchmarks/README.md; an evaluation takes 6,000 of them)."""
+    xp = jnp if isinstance(observations, jax.Array) else np
+    obs = xp.asarray(observations, xp.float32)
     return (obs[None], True) if obs.ndim == len(obs_shape(obs_dim)) else (obs, False)
 
 
