@@ -62,14 +62,14 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--rounds", type=int, default=6, help="round-robin rounds over all parts")
     parser.add_argument("--calls", type=int, default=5, help="timed calls of each part per round")
     parser.add_argument("--hidden-dim", type=int, default=None, help="default: the config's (256; quickstart 64)")
-    parser.add_argument("--batch-size", type=int, default=256)
+    parser.add_argument("--batch-size", type=int, default=None, help="default: the config's (256; quickstart 96)")
     parser.add_argument("--utd", type=int, default=None, help="default: the config's (20 RLPD, 10 quickstart, 1 sac)")
     parser.add_argument("--xla-flags", default=None, help="as in learner_throughput.py")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     args = parser.parse_args(argv)
 
     obs_dim, act_dim, overrides = lt.CONFIGS[args.config]
-    overrides = {**overrides, "batch_size": args.batch_size}
+    overrides = {"batch_size": 256, **overrides, **({"batch_size": args.batch_size} if args.batch_size else {})}
     if args.hidden_dim is not None:
         overrides["hidden_dim"] = args.hidden_dim
     if args.utd is not None:

@@ -53,7 +53,7 @@ CONFIGS: dict[str, tuple[int, int, dict]] = {
     "locomotion": (17, 6, dict(ensemble_size=10, num_min_qs=2, num_layers=2, backup_entropy=True)),
     "adroit": (39, 28, dict(ensemble_size=10, num_min_qs=2, num_layers=3, backup_entropy=False)),
     # suites/quickstart.yaml's agent on PointMaze (obs 4 + goals 2 + 2, 2-D actions): issue 10's speed target.
-    "quickstart": (8, 2, dict(ensemble_size=10, num_min_qs=2, num_layers=2, hidden_dim=64, utd=10,
+    "quickstart": (8, 2, dict(ensemble_size=10, num_min_qs=2, num_layers=2, hidden_dim=64, utd=10, batch_size=96,
                               backup_entropy=True, init_temperature=0.1)),
     "sac": (17, 6, dict(ensemble_size=2, num_min_qs=2, num_layers=2, critic_layer_norm=False, utd=1,
                         backup_entropy=True, offline_ratio=0.0)),
@@ -218,7 +218,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--calls", type=int, default=5, help="timed update calls per repeat (after warm-up)")
     parser.add_argument("--repeats", type=int, default=3, help="ceiling/update measurement pairs")
     parser.add_argument("--hidden-dim", type=int, default=None, help="default: the config's (256; quickstart 64)")
-    parser.add_argument("--batch-size", type=int, default=256)
+    parser.add_argument("--batch-size", type=int, default=None, help="default: the config's (256; quickstart 96)")
     parser.add_argument("--utd", type=int, default=None, help="default: the config's (20 RLPD, 10 quickstart, 1 sac, pixels)")
     parser.add_argument("--xla-flags", default=None, help=(
         f"XLA_FLAGS for this run (default: the learner's CPU flags, {' '.join(CPU_XLA_FLAGS)}; '' for none)"))
@@ -226,7 +226,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser.parse_args(argv)
 
     obs_dim, act_dim, overrides = CONFIGS[args.config]
-    overrides = {**overrides, "batch_size": args.batch_size}
+    overrides = {"batch_size": 256, **overrides, **({"batch_size": args.batch_size} if args.batch_size else {})}
     if args.hidden_dim is not None:
         overrides["hidden_dim"] = args.hidden_dim
     if args.utd is not None:

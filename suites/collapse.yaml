@@ -1,4 +1,5 @@
-# Issue 10's hypotheses for the dip after solving (docs/results.md, section 1b): the quickstart agent on
+# Issue 10's hypotheses for the dip after solving (docs/results.md, section 1b): the quickstart agent (at batch 256,
+# as it was when they were tested) on
 # PointMaze Medium, 8k steps, one change per variant, 5 seeds each (~45 min on 2 CPU cores).
 #   rlpd             the quickstart agent itself
 #   utd5             over-estimation from a high update-to-data ratio with a small critic: UTD 10 -> 5

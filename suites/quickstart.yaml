@@ -1,8 +1,9 @@
 # The embedded quickstart: PointMaze Medium with offline data the project generates itself (no download):
 # 150k transitions of a scripted expert driving between random cells, evaluated from a fixed far corner to
 # the opposite one. A scaled-down but RLPD-shaped agent (ensemble of 10, LayerNorm, UTD 10, symmetric
-# sampling) against the same agent without offline data (`online`) and SACfD. 5.5 minutes on 2 CPU
-# cores with 2 seeds, dataset generation included (measured); `--seeds 5` for docs/results.md.
+# sampling) against the same agent without offline data (`online`) and SACfD. 2 seeds; the README states
+# the measured wall time (dataset generation included) and docs/results.md sections 1 and 1b the 10-seed
+# evidence behind the budget and the batch size. `--seeds 10` reproduces it.
 # (UMaze was too easy to be decisive: an untrained deterministic policy reached its goal in 2 of 5 seeds.)
 name: quickstart
 description: PointMaze Medium from a generated scripted-expert dataset - RLPD vs online vs SACfD
@@ -15,6 +16,8 @@ agent:
   num_min_qs: 2
   utd: 10                 # UTD 5 was not enough within 4k steps on UMaze (STACK.md)
   init_temperature: 0.1   # alpha from 1.0 decays too slowly for a 4k-step budget (STACK.md)
+  batch_size: 96          # 2.5x cheaper than 256 on 2 cores; 10/10 seeds >= 80 % at 8k (results.md 1b;
+                          # batch 64 was cheaper still but one of 10 seeds ended in a dip at 40 %)
 tasks: [pointmaze-medium]
 variants:
   rlpd: {}
