@@ -87,6 +87,26 @@ def test_a_run_with_other_settings_in_the_same_dir_is_refused(tiny_policies):
         behaviour.train_behaviour("hopper", work, steps=600, eval_every=50, eval_episodes=2, start_training=150)
 
 
+def test_a_run_started_before_new_agent_fields_existed_still_resumes(tiny_policies, tmp_path):
+    import json
+    import shutil
+
+    from rlpd_cli.errors import DatasetError
+
+    work = tmp_path / "hopper"
+    shutil.copytree(tiny_policies[0], work)
+    meta = json.loads((work / "run.json").read_text())
+    for key in ("encoder", "expectile"):  # fields a later release added, at their defaults
+        del meta["agent"][key]
+    (work / "run.json").write_text(json.dumps(meta))
+    behaviour.train_behaviour("hopper", work, steps=600, eval_every=100, eval_episodes=2, start_training=150)
+    assert [e["step"] for e in behaviour.read_evals(work)][-1] == 600  # resumed at its end, nothing redone
+    meta["agent"]["hidden_dim"] = 128  # a setting that really differs is still refused
+    (work / "run.json").write_text(json.dumps(meta))
+    with pytest.raises(DatasetError, match="other settings"):
+        behaviour.train_behaviour("hopper", work, steps=600, eval_every=100, eval_episodes=2, start_training=150)
+
+
 @pytest.mark.parametrize("level", LEVELS)
 def test_every_level_is_a_minari_dataset_with_boundaries_and_reference_scores(tiny_policies, store, level):
     _, policies, record, _ = tiny_policies

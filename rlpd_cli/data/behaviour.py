@@ -226,6 +226,11 @@ def train_behaviour(body: str, work_dir: Path, steps: int | None = None, env_id:
             "agent": config.model_dump(mode="json")}
     if meta_path.exists():
         old = json.loads(meta_path.read_text())
+        # An agent field added by a later rlpd release is read at its default: an upgrade keeps the run resumable.
+        fields = type(config).model_fields
+        old["agent"] = {**{k: meta["agent"][k] for k in meta["agent"]
+                           if k not in old.get("agent", {}) and meta["agent"][k] == _json_default(fields[k])},
+                        **old.get("agent", {})}
         if {k: v for k, v in old.items() if k != "steps"} != {k: v for k, v in meta.items() if k != "steps"}:
             raise DatasetError(f"{work_dir} holds a behaviour run with other settings",
                                hint="use another --work-dir, or remove it to start over")
@@ -310,6 +315,14 @@ def train_behaviour(body: str, work_dir: Path, steps: int | None = None, env_id:
             signal.signal(sig, handler)
     (work_dir / "done.json").write_text(json.dumps({"steps": state.step, "wall_time_s": state.wall_time_s}))
     return work_dir
+
+
+def _json_default(field_info) -> Any:
+    """A pydantic field's default as it appears in model_dump(mode="json") (None when it has none)."""
+    from pydantic_core import PydanticUndefined
+
+    default = field_info.get_default(call_default_factory=True)
+    return None if default is PydanticUndefined else json.loads(json.dumps(default, default=str))
 
 
 def _grow(buffer, capacity: int):
