@@ -46,7 +46,9 @@ TRAIN_COLUMNS = ["step", "critic_loss", "actor_loss", "temperature", "q_mean", "
                  "steps_per_s", "wall_time_s", "peak_rss_mb",
                  # added with issue 10 (a run started before keeps its header: CsvLog appends in the file's columns)
                  "q_mean_online", "q_max_online", "q_mean_offline", "q_max_offline", "target_q_mean",
-                 "action_saturation", "online_episodes", "online_return", "online_success"]
+                 "action_saturation", "online_episodes", "online_return", "online_success",
+                 # IQL + fine-tuning's own (agents/iql.py; empty for the SAC family and BC)
+                 "value_loss", "v_mean", "advantage_mean", "awr_weight_mean", "awr_clipped_frac"]
 
 
 def run_dir_for(out: Path, spec: RunSpec) -> Path:

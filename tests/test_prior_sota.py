@@ -150,6 +150,9 @@ def test_pretraining_logs_negative_steps_then_continues_at_zero(tmp_path, minari
     assert list(ev["step"]) == [-60, -40, -20, 0, 20, 40]
     assert list(tr["step"]) == [-50, -40, -30, -20, -10, 0, 10, 20, 30, 40]  # updates from the first env step
     assert tr["critic_loss"].notna().all() and tr["actor_loss"].notna().all()
+    # IQL's own diagnostics are columns of train.csv too
+    iql_columns = ["value_loss", "v_mean", "advantage_mean", "awr_weight_mean", "awr_clipped_frac"]
+    assert tr[iql_columns].notna().all().all() and tr["awr_clipped_frac"].between(0, 1).all()
 
 
 def test_resume_in_the_pretraining_phase_gives_the_uninterrupted_run(tmp_path, minari_store, monkeypatch):
