@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Reproduces the evidence in docs/results.md with the project's own commands (~3 h on 2 CPU cores: 10 x 3 quickstart seeds and 4 x 5 hypothesis seeds at 8k steps).
+# Reproduces the evidence in docs/results.md with the project's own commands (~3 h on 2 CPU cores: 10 x 3 quickstart seeds,
+# the batch-256 baseline, 4 x 5 hypothesis seeds at 8k steps, 3 x 5 prior-SoTA seeds).
 # Each experiment gets its own results root so that each report holds exactly one comparison.
 set -euo pipefail
 OUT=${OUT:-results/evidence}
@@ -7,14 +8,22 @@ OUT=${OUT:-results/evidence}
 # 1. RLPD vs the same agent without offline data vs SACfD, 10 seeds (the quickstart suite).
 rlpd run suites/quickstart.yaml --seeds 10 --out "$OUT/main"
 python benchmarks/collapse_stats.py "$OUT/main"      # per seed: first solve, dips, final (section 1b)
+# 1b. The same at the batch the quickstart had before issue 10's speed work (256), and at 64.
+rlpd run suites/quickstart.yaml --seeds 10 --set agent.batch_size=256 --out "$OUT/main-b256"
+rlpd run suites/quickstart.yaml --seeds 10 --variants rlpd --set agent.batch_size=64 --out "$OUT/main-b64"
+python benchmarks/collapse_stats.py "$OUT/main-b256"
+python benchmarks/collapse_stats.py "$OUT/main-b64"
 # 1b. The hypotheses for the dip after solving, 5 seeds each (issue 10).
 rlpd run suites/collapse.yaml --out "$OUT/collapse"
 python benchmarks/collapse_stats.py "$OUT/collapse"
 # 2. LayerNorm on expert-only, narrow data (paper Fig. 7 setting).
 rlpd ablate --factor layernorm --suite suites/expert.yaml --seeds 5 --out "$OUT/layernorm"
 # 3. The share of offline data in every batch (paper Fig. 12): 0, 0.25, 0.5, 0.75, 1.0.
-rlpd ablate --factor sampling --seeds 3 --out "$OUT/sampling"
+rlpd ablate --factor sampling --seeds 3 --set agent.batch_size=256 --out "$OUT/sampling"
+# 5. Prior SoTA: IQL + fine-tuning and BC against RLPD, 5 seeds (issue 11).
+rlpd run suites/prior-sota.yaml --out "$OUT/prior-sota"
+python benchmarks/collapse_stats.py "$OUT/prior-sota"
 
-for d in main collapse layernorm sampling; do
+for d in main main-b256 collapse layernorm sampling prior-sota; do
   rlpd report "$OUT/$d" --out "$OUT/$d/report"
 done
