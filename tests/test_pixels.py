@@ -343,6 +343,48 @@ def _pixel_batch(cfg, size=32, act_dim=2, seed=0):
             "next_observations": rng.integers(0, 256, (u, b, size, size, 9), dtype=np.uint8)}
 
 
+@pytest.mark.parametrize("shape", [(3, 32, 32, 9), (2, 35, 36, 3), (2, 64, 64, 9)])
+def test_trunk_conv_gradient_equals_jaxs_own(shape):
+    """encoders.conv_valid's hand-written backward = JAX's transpose rule of lax.conv_general_dilated,
+    for input and kernel gradients, also where (H − 3) is odd (rows no output reads get zero gradient)."""
+    import jax
+
+    from rlpd_cli.agents.encoders import _NHWC, conv_valid
+
+    key_x, key_k, key_y = jax.random.split(jax.random.PRNGKey(0), 3)
+    x = jax.random.normal(key_x, shape)
+    kernel = jax.random.normal(key_k, (3, 3, shape[-1], 8))
+    out_shape = (shape[0], (shape[1] - 3) // 2 + 1, (shape[2] - 3) // 2 + 1, 8)
+    weights = jax.random.normal(key_y, out_shape)
+
+    def ref(x, k):
+        return jax.lax.conv_general_dilated(x, k, (2, 2), "VALID", dimension_numbers=_NHWC)
+
+    ours = jax.grad(lambda x, k: (conv_valid(x, k, 2) * weights).sum(), argnums=(0, 1))(x, kernel)
+    theirs = jax.grad(lambda x, k: (ref(x, k) * weights).sum(), argnums=(0, 1))(x, kernel)
+    assert np.allclose(conv_valid(x, kernel, 2), ref(x, kernel), atol=1e-5)
+    for a, b in zip(ours, theirs, strict=True):
+        assert a.shape == b.shape and np.allclose(a, b, rtol=1e-4, atol=1e-4)
+
+
+def test_the_scanned_pixel_update_has_only_library_layout_convolutions():
+    """XLA:CPU runs a convolution as a fast library call only in the canonical NHWC/HWIO layout, and it
+    canonicalizes only the entry computation: a permuted one in lax.scan's body became a ≈ 20× slower loop.
+    Every convolution of the compiled update, forward and backward, must be in that layout."""
+    import re
+
+    from rlpd_cli.agents import sac
+
+    cfg = _pixel_config(utd=2)
+    agent = sac.create_agent(cfg, (32, 32, 9), 2, seed=0)
+    text = sac.update.lower(agent, _pixel_batch(cfg)).compile().as_text()
+    labels = re.findall(r" convolution\(.*?dim_labels=([^,\s]+)", text)
+    # 4 trunk forwards on the batch (actor on s', target on s', critic on s, actor step on s; XLA may merge
+    # the shared ones) and the critic trunk's backward: 4 kernel gradients + 3 input gradients
+    assert len(labels) >= 4 + 7
+    assert set(labels) == {"b01f_01io->b01f"}
+
+
 def test_random_shift_is_within_4_pixels_and_the_same_across_stacked_frames():
     import jax
 

@@ -22,6 +22,7 @@ and next obs get independent keys. It runs inside the jitted update on the whole
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from typing import Any
 
@@ -41,6 +42,65 @@ SHIFT = 4
 conv_init = nn.initializers.xavier_uniform()
 
 
+# NHWC images, HWIO kernels: the layout XLA:CPU runs as a library (Eigen) convolution.
+_NHWC = ("NHWC", "HWIO", "NHWC")
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(2,))
+def conv_valid(x: jax.Array, kernel: jax.Array, stride: int) -> jax.Array:
+    """y[b, i, j, o] = Σ_{di, dj, c} x[b, s·i + di, s·j + dj, c] · kernel[di, dj, c, o]  (VALID, stride s).
+
+    The same convolution as `lax.conv_general_dilated`, with a hand-written backward whose two convolutions
+    are already in the canonical NHWC/HWIO layout. JAX's own transpose rule emits them with permuted
+    dimension labels (`b01f_01oi`, `f01b_i01o->01bf`); XLA:CPU rewrites such convolutions into the canonical
+    form (explicit transposes) only in the entry computation, so inside `lax.scan`'s loop body — where the
+    critic step runs — they stayed permuted and were emitted as generic loops, ≈ 20× slower than the
+    library convolution (benchmarks/README.md, "Pixels"). Here the transposes are explicit everywhere.
+    """
+    return jax.lax.conv_general_dilated(x, kernel, (stride, stride), "VALID", dimension_numbers=_NHWC)
+
+
+def _conv_valid_fwd(x: jax.Array, kernel: jax.Array, stride: int) -> tuple[jax.Array, tuple[jax.Array, jax.Array]]:
+    return conv_valid(x, kernel, stride), (x, kernel)
+
+
+def _conv_valid_bwd(stride: int, residuals: tuple[jax.Array, jax.Array],
+                    dy: jax.Array) -> tuple[jax.Array, jax.Array]:
+    x, kernel = residuals
+    k_h, k_w = kernel.shape[:2]
+    # rows / columns of x that no output reads (when (H − k) is not a multiple of s): zero input gradient
+    extra_h = x.shape[1] - ((dy.shape[1] - 1) * stride + k_h)
+    extra_w = x.shape[2] - ((dy.shape[2] - 1) * stride + k_w)
+    # ∂x: dy dilated by s, full padding, against the flipped kernel with in/out swapped ([kh, kw, O, C])
+    flipped = jnp.flip(kernel, (0, 1)).transpose(0, 1, 3, 2)
+    dx = jax.lax.conv_general_dilated(dy, flipped, (1, 1), ((k_h - 1, k_h - 1 + extra_h), (k_w - 1, k_w - 1 + extra_w)),
+                                      lhs_dilation=(stride, stride), dimension_numbers=_NHWC)
+    # ∂kernel[di, dj, c, o] = Σ_{b, i, j} x[b, s·i + di, s·j + dj, c] · dy[b, i, j, o]: a convolution with the
+    # channels as batch ([C, H, W, B]) and dy as a stride-dilated [H', W', B, O] kernel; out [C, kh, kw, O]
+    dk = jax.lax.conv_general_dilated(x.transpose(3, 1, 2, 0), dy.transpose(1, 2, 0, 3), (1, 1),
+                                      ((0, -extra_h), (0, -extra_w)), rhs_dilation=(stride, stride),
+                                      dimension_numbers=_NHWC)
+    return dx, dk.transpose(1, 2, 0, 3)
+
+
+conv_valid.defvjp(_conv_valid_fwd, _conv_valid_bwd)
+
+
+class Conv(nn.Module):
+    """flax `nn.Conv(features, (k, k), strides=(s, s), padding="VALID")` on NHWC (same params: kernel HWIO,
+    bias; same init), computed with `conv_valid` so its gradient is fast inside `lax.scan` on CPU."""
+
+    features: int
+    kernel_size: int = 3
+    stride: int = 2
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        kernel = self.param("kernel", conv_init, (self.kernel_size, self.kernel_size, x.shape[-1], self.features))
+        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,))
+        return conv_valid(x, kernel, self.stride) + bias
+
+
 class D4PGTrunk(nn.Module):
     """uint8 [..., H, W, C] -> float [..., features]: Conv(3×3, stride 2, VALID) → ReLU per filter count."""
 
@@ -51,8 +111,8 @@ class D4PGTrunk(nn.Module):
         x = observations.astype(jnp.float32) / 255.0
         lead = x.shape[:-3]
         x = x.reshape((-1, *x.shape[-3:]))
-        for n in self.features:
-            x = nn.relu(nn.Conv(n, (3, 3), strides=(2, 2), padding="VALID", kernel_init=conv_init)(x))
+        for i, n in enumerate(self.features):
+            x = nn.relu(Conv(n, name=f"Conv_{i}")(x))
         return x.reshape((*lead, -1))
 
 
