@@ -57,7 +57,8 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     import jax
 
     from rlpd_cli import agents
-    from rlpd_cli.data import MixedSampler, ReplayBuffer
+    from rlpd_cli.data import MixedSampler
+    from rlpd_cli.data.pixels import replay_buffer_for
     from rlpd_cli.envs.registry import get_task
     from rlpd_cli.tracking import open_sink, warn
 
@@ -69,7 +70,7 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
         task.ensure_dataset()
         offline = task.load_dataset()
     env = task.make_env(spec.seed)
-    obs_dim, act_dim = task.obs_dim, task.act_dim
+    act_dim = task.act_dim
 
     reward_factor = 1.0
     if cfg.reward_return_scale and offline is not None:
@@ -80,7 +81,8 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     # IQL fine-tuning acts with its pre-trained policy and updates from the first env step (official recipe).
     warmup = 0 if cfg.pretrains or cfg.offline_only else budget.start_training
     capacity = online_capacity + (offline.size if offline is not None and cfg.buffer == "initialize" else 0)
-    buffer = ReplayBuffer(obs_dim, act_dim, capacity)
+    # pixel tasks: frames stored once, and the agent gets the (H, W, 3·S) observation shape
+    buffer, obs_dim = replay_buffer_for(task, act_dim, capacity, offline if cfg.buffer == "initialize" else None)
     agent = agents.create_agent(cfg, obs_dim, act_dim, spec.seed)
     rng = np.random.default_rng(spec.seed)
     state = LoopState()

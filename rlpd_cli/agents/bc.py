@@ -4,8 +4,10 @@
 
 No critic and no env interaction except evaluation: train.py gives it batches of the offline data only and
 budget.steps counts its gradient steps. The observation goes through `encode` before the policy MLP: the
-identity for state observations today; a pixel encoder plugs in by returning a module from `encoder_for`
-(its params live under the actor's "encoder" key, so checkpoints and the update need no change).
+identity for state observations; for `encoder: d4pg` (pixels) the D4PG conv trunk → Dense 50 → LayerNorm →
+tanh of encoders.py, trained by the BC loss itself (there is no critic), on random-shifted images (the same
+DrQ augmentation as the RLPD pixel learner, a fresh shift per sample and step). The encoder's params live
+under the actor's "encoder" key.
 """
 
 from __future__ import annotations
@@ -21,8 +23,9 @@ import numpy as np
 import optax
 from flax import struct
 
+from rlpd_cli.agents import encoders
 from rlpd_cli.agents.networks import TanhNormalPolicy, sample_tanh_normal, tanh_normal_log_prob
-from rlpd_cli.agents.sac import BATCH_KEYS, Batch, Params, TrainState, _as_batch
+from rlpd_cli.agents.sac import Batch, Params, TrainState, _as_batch, obs_shape
 from rlpd_cli.specs import AgentConfig
 
 
@@ -31,7 +34,7 @@ class BCAgent(struct.PyTreeNode):
     rng: jax.Array
     step: jax.Array  # int32: number of `update` calls
     config: AgentConfig = struct.field(pytree_node=False)
-    obs_dim: int = struct.field(pytree_node=False)
+    obs_dim: int | tuple[int, ...] = struct.field(pytree_node=False)  # (H, W, C) for pixel agents
     act_dim: int = struct.field(pytree_node=False)
 
 
@@ -48,9 +51,21 @@ class BCPolicy(nn.Module):
         return TanhNormalPolicy(self.act_dim, self.hidden_dims, name="policy")(features)
 
 
+class PixelEncoder(nn.Module):
+    """uint8 [..., H, W, C] -> tanh(LN(Dense50(D4PG trunk))): the RLPD pixel critic's encoder, for BC."""
+
+    @nn.compact
+    def __call__(self, observations: jax.Array) -> jax.Array:
+        return encoders.LatentHead(name="head")(encoders.D4PGTrunk(name="trunk")(observations))
+
+
 def encoder_for(config: AgentConfig) -> nn.Module | None:
-    """The observation encoder of `config` (None for state observations: the only kind configs have today)."""
-    return None
+    """The observation encoder of `config`: None for state observations, PixelEncoder for `encoder: d4pg`."""
+    if config.encoder == "none":
+        return None
+    if config.encoder == "d4pg":
+        return PixelEncoder()
+    raise ValueError(f"unknown encoder {config.encoder!r}")
 
 
 @dataclass(frozen=True)
@@ -66,14 +81,20 @@ def networks(config: AgentConfig, act_dim: int) -> Nets:
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))
-def _init(config: AgentConfig, obs_dim: int, act_dim: int, key: jax.Array) -> dict[str, Any]:
+def _init(config: AgentConfig, obs_dim: int | tuple[int, ...], act_dim: int, key: jax.Array) -> dict[str, Any]:
     nets = networks(config, act_dim)
     key, k_actor = jax.random.split(key)
-    actor = nets.actor.init(k_actor, jnp.zeros((1, obs_dim), jnp.float32))["params"]
+    actor = nets.actor.init(k_actor, jnp.zeros((1, *obs_shape(obs_dim)), jnp.float32))["params"]
     return dict(actor=TrainState(actor, nets.actor_tx.init(actor)), rng=key, step=jnp.zeros((), jnp.int32))
 
 
-def create_agent(config: AgentConfig, obs_dim: int, act_dim: int, seed: int) -> BCAgent:
+def create_agent(config: AgentConfig, obs_dim: int | tuple[int, ...], act_dim: int, seed: int) -> BCAgent:
+    """obs_dim: features of a state observation, or the (H, W, C) shape of a pixel one (encoder: d4pg)."""
+    if not isinstance(obs_dim, int | np.integer):
+        obs_dim = obs_shape(obs_dim)
+        obs_dim = obs_dim[0] if len(obs_dim) == 1 else obs_dim
+    if (config.encoder == "none") != isinstance(obs_dim, int | np.integer):
+        raise ValueError(f"encoder {config.encoder!r} cannot take observations of shape {obs_shape(obs_dim)}")
     state = _init(config, obs_dim, act_dim, jax.random.PRNGKey(seed))
     return BCAgent(**state, config=config, obs_dim=obs_dim, act_dim=act_dim)
 
@@ -95,18 +116,25 @@ def bc_step(nets: Nets, actor: TrainState, batch: Batch) -> tuple[TrainState, di
 def update(agent: BCAgent, batch: Batch) -> tuple[BCAgent, dict[str, jax.Array]]:
     """U maximum-likelihood steps (lax.scan over the leading axis of `batch`, shaped [utd, batch_size, ...])."""
     nets = networks(agent.config, agent.act_dim)
-    batch = {k: jnp.asarray(batch[k], jnp.float32) for k in BATCH_KEYS if k in ("observations", "actions")}
+    pixels = agent.config.encoder != "none"
+    # pixels: uint8 observations stay uint8 (the encoder scales them)
+    batch = {"observations": jnp.asarray(batch["observations"], None if pixels else jnp.float32),
+             "actions": jnp.asarray(batch["actions"], jnp.float32)}
     u, b = agent.config.utd, agent.config.batch_size
-    for key, dim in (("observations", agent.obs_dim), ("actions", agent.act_dim)):
-        if batch[key].shape != (u, b, dim):
-            raise ValueError(f"update: batch[{key!r}] has shape {batch[key].shape}, expected {(u, b, dim)}")
+    for key, dims in (("observations", obs_shape(agent.obs_dim)), ("actions", (agent.act_dim,))):
+        if batch[key].shape != (u, b, *dims):
+            raise ValueError(f"update: batch[{key!r}] has shape {batch[key].shape}, expected {(u, b, *dims)}")
+    rng = agent.rng
+    if pixels:
+        rng, shift_key = jax.random.split(rng)
+        batch["observations"] = encoders.random_shift(shift_key, batch["observations"])
 
     def body(actor, minibatch):
         return bc_step(nets, actor, minibatch)
 
     actor, infos = jax.lax.scan(body, agent.actor, batch)
     metrics = {k: v.mean().astype(jnp.float32) for k, v in infos.items()}
-    return agent.replace(actor=actor, step=agent.step + 1), metrics
+    return agent.replace(actor=actor, rng=rng, step=agent.step + 1), metrics
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
@@ -137,5 +165,5 @@ def eval_actions(agent: BCAgent, observations: np.ndarray) -> np.ndarray:
     return actions[0] if single else actions
 
 
-__all__ = ["BCAgent", "BCPolicy", "bc_step", "create_agent", "encoder_for", "eval_actions", "networks",
+__all__ = ["BCAgent", "BCPolicy", "PixelEncoder", "bc_step", "create_agent", "encoder_for", "eval_actions", "networks",
            "sample_actions", "update"]

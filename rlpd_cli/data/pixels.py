@@ -60,6 +60,13 @@ class PixelOfflineData(OfflineData):
     def obs_dim(self) -> int:
         return int(np.prod(self.obs_shape))
 
+    def with_reward_scale(self, factor: float) -> PixelOfflineData:
+        """The same frames with training rewards multiplied by `factor` (views, nothing copied)."""
+        scaled = super().with_reward_scale(factor)
+        return PixelOfflineData(self.observations, self.actions, self.raw_rewards, self.terminals,
+                                self.episode_lengths, frame_stack=self.frame_stack, reward_fn=scaled.reward_fn,
+                                source=self.source)
+
     def window_rows(self, idx: np.ndarray) -> np.ndarray:
         """Frame rows [..., S + 1] of transitions `idx`: obs = [..., :S], next obs = [..., 1:]."""
         idx = np.asarray(idx, np.int64)
@@ -209,3 +216,20 @@ class PixelReplayBuffer:
             if f["last_ids"].size:
                 buf._last_ids, buf._last_next = np.asarray(f["last_ids"]), np.asarray(f["last_next"])
         return buf
+
+
+def replay_buffer_for(task, act_dim: int, capacity: int, offline: OfflineData | None = None):
+    """The online replay buffer for `task`: a ReplayBuffer of float vectors for state tasks, a
+    PixelReplayBuffer (frames once) for pixel tasks. `offline` is the data that `extend` will copy in
+    (buffer: initialize): its episodes may be shorter than the task's horizon, and each episode costs one
+    frame more than its transitions, so the frame ring is sized for its shortest episode.
+    Returns (buffer, obs_dim for the agent: an int, or the (H, W, 3·S) shape of a pixel observation).
+    """
+    from rlpd_cli.data.buffer import ReplayBuffer
+
+    if not task.pixels:
+        return ReplayBuffer(task.obs_dim, act_dim, capacity), task.obs_dim
+    horizon = task.horizon
+    if offline is not None and len(offline.episode_lengths):
+        horizon = max(1, min(horizon, int(np.min(offline.episode_lengths))))
+    return PixelReplayBuffer(task.obs_shape, act_dim, capacity, horizon=horizon), task.obs_shape

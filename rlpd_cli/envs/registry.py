@@ -207,7 +207,8 @@ def _custom(entry: TaskEntry) -> Task:
     kwargs: dict[str, Any] = dict(entry.env_kwargs)
     horizon = kwargs.pop("max_episode_steps", None)
     if entry.env.startswith("dmc:"):
-        horizon = DMC_HORIZON  # the suite's own time limit; max_episode_steps is not used for dm_control
+        # the suite's own time limit (1000 control steps) over the action repeat; max_episode_steps is not used
+        horizon = -(-2 * DMC_HORIZON // int(kwargs.get("action_repeat", 2)))
     elif entry.pixels:
         raise TaskError(f"task {entry.name}: pixels: true needs a dm_control env",
                         hint="use env: dmc:DOMAIN-TASK (e.g. dmc:cartpole-swingup), or pixels: false")

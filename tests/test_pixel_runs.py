@@ -1,0 +1,162 @@
+"""Pixel runs through `rlpd run` and train.run: a real dm_control pixel env (32×32, action repeat 8 to keep
+episodes at 125 steps), a V-D4RL-format dataset directory written by the test, the pixel replay buffer
+(frames once) in checkpoints, resume, and BC from pixels."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from rlpd_cli import train
+from rlpd_cli.results import RunDir, find_run_dirs
+from rlpd_cli.specs import Budget, RunSpec, TaskEntry, resolve_agent
+from tests.test_pixels import write_vd4rl_episode
+
+SIZE = 32  # the smallest image the D4PG trunk takes (32 → 15 → 7 → 3 → 1)
+ENV_KWARGS = {"image_size": SIZE, "action_repeat": 8}  # 1000 control steps / 8 = 125-step episodes
+TINY_PIXEL_AGENT = {"encoder": "d4pg", "ensemble_size": 2, "num_min_qs": 1, "hidden_dim": 16, "batch_size": 8,
+                    "utd": 1, "backup_entropy": False, "init_temperature": 0.1}
+
+
+def pixel_dataset(tmp_path: Path, episodes: int = 3, length: int = 20) -> Path:
+    """A V-D4RL 64px-layout folder (cartpole: |A| = 1) of `episodes` episodes of SIZE×SIZE frames."""
+    folder = tmp_path / "vd4rl" / "main" / "cartpole_swingup" / "medium" / "64px"
+    for k in range(episodes):
+        write_vd4rl_episode(folder, length, act_dim=1, first_id=k * (length + 1), size=SIZE,
+                            stamp=f"2022010{k + 1}T000000")
+    return folder
+
+
+def task_entry(dataset: Path) -> TaskEntry:
+    return TaskEntry(name="cart-px", env="dmc:cartpole-swingup", pixels=True, env_kwargs=ENV_KWARGS,
+                     dataset=str(dataset))
+
+
+def test_pixel_suite_runs_end_to_end_through_the_cli(tmp_path, store):
+    """rlpd run on a pixel suite: RLPD (symmetric sampling at offline_ratio 0.25), Online and BC finish."""
+    dataset = pixel_dataset(tmp_path)
+    agent = ", ".join(f"{k}: {v}" for k, v in TINY_PIXEL_AGENT.items())
+    suite = tmp_path / "px.yaml"
+    suite.write_text(f"""\
+name: px
+seeds: 1
+budget: {{steps: 40, start_training: 20, eval_every: 40, eval_episodes: 1, log_every: 10, checkpoint_every: 20}}
+agent: {{{agent}}}
+tasks:
+  - name: cart-px
+    env: dmc:cartpole-swingup
+    pixels: true
+    env_kwargs: {{image_size: {SIZE}, action_repeat: 8}}
+    dataset: {dataset}
+variants:
+  rlpd: {{offline_ratio: 0.25}}
+  online: {{offline_ratio: 0}}
+  bc: {{algo: bc}}
+""")
+    out = tmp_path / "out"
+    result = subprocess.run([sys.executable, "-m", "rlpd_cli", "run", str(suite), "--out", str(out)],
+                            capture_output=True, text=True, timeout=600, env=dict(os.environ))
+    assert result.returncode == 0, result.stdout + result.stderr
+    runs = {rd.read_spec().variant: rd for rd in find_run_dirs(out)}
+    assert sorted(runs) == ["bc", "online", "rlpd"]
+    for variant, rd in runs.items():
+        assert rd.read_status()["state"] == "done", variant
+        ev, tr = pd.read_csv(rd.path / "eval.csv"), pd.read_csv(rd.path / "train.csv")
+        assert list(ev["step"]) == [0, 40], variant
+        assert np.isfinite(ev["episode_return"]).all() and (ev["episode_length"] == 125).all(), variant
+        assert tr["actor_loss"].notna().all() and np.isfinite(tr["actor_loss"]).all(), variant
+        assert not rd.checkpoint_dir.exists(), variant
+    # the SAC variants trained their critics from step 21 on (BC trains from step 1: it never acts)
+    for variant in ("rlpd", "online"):
+        tr = pd.read_csv(runs[variant].path / "train.csv")
+        assert list(tr["step"]) == [30, 40] and np.isfinite(tr["critic_loss"]).all()
+    assert list(pd.read_csv(runs["bc"].path / "train.csv")["step"]) == [10, 20, 30, 40]
+    # symmetric sampling: 2 of the 8 rows offline (the half statistics exist only when both halves do)
+    assert pd.read_csv(runs["rlpd"].path / "train.csv")["q_mean_offline"].notna().all()
+    assert pd.read_csv(runs["online"].path / "train.csv")["q_mean_offline"].isna().all()
+
+
+def run_to_end(spec: RunSpec, path: Path, stop_at: int | None = None, monkeypatch=None) -> RunDir:
+    """train.run in this process; with stop_at, a stop request lands after the update at that step."""
+    run_dir = RunDir(path)
+    run_dir.write_spec(spec)
+    if stop_at is not None:
+        real = train.check_finite
+
+        def stop_then_check(metrics, step):
+            if step == stop_at:
+                train.request_stop()
+            real(metrics, step)
+
+        monkeypatch.setattr(train, "check_finite", stop_then_check)
+        with pytest.raises(KeyboardInterrupt):
+            train.run(spec, run_dir)
+        train._stop_requested.clear()
+        monkeypatch.setattr(train, "check_finite", real)
+    train.run(spec, run_dir)
+    return run_dir
+
+
+@pytest.mark.parametrize("variant", [{"offline_ratio": 0.5}, {"algo": "bc"}], ids=["rlpd", "bc"])
+def test_interrupted_pixel_run_resumes_to_the_same_final_step(tmp_path, store, monkeypatch, variant):
+    from rlpd_cli.data.pixels import PixelReplayBuffer
+
+    budget = Budget(steps=40, start_training=10, eval_every=20, eval_episodes=1, log_every=5,
+                    checkpoint_every=100)
+    spec = RunSpec(suite="t", task=task_entry(pixel_dataset(tmp_path)), variant="v", seed=0,
+                   agent=resolve_agent([TINY_PIXEL_AGENT], variant), budget=budget)
+    ref = run_to_end(spec, tmp_path / "ref")
+
+    # Interrupted after the update of step 25: the checkpoint holds the pixel buffer, frames once.
+    seen = {}
+    real_load = PixelReplayBuffer.load
+
+    def spy_load(path, capacity=None):
+        buf = real_load(path, capacity)
+        seen["size"], seen["frames"] = buf.size, buf.frames.shape
+        return buf
+
+    monkeypatch.setattr(PixelReplayBuffer, "load", staticmethod(spy_load))
+    resumed = run_to_end(spec, tmp_path / "resumed", stop_at=25, monkeypatch=monkeypatch)
+    offline_size = 3 * 20
+    if variant.get("algo") == "bc":  # buffer: initialize — the offline transitions, never an env step
+        assert seen["size"] == offline_size
+    else:
+        assert seen["size"] == 25  # one transition per env step, restored
+    assert seen["frames"][1:] == (SIZE, SIZE, 3)
+
+    ev, tr = pd.read_csv(resumed.path / "eval.csv"), pd.read_csv(resumed.path / "train.csv")
+    ref_ev, ref_tr = pd.read_csv(ref.path / "eval.csv"), pd.read_csv(ref.path / "train.csv")
+    assert list(ev["step"]) == list(ref_ev["step"]) == [0, 20, 40]
+    assert list(tr["step"]) == list(ref_tr["step"])
+    assert tr["step"].is_unique and resumed.read_status()["step"] == 40
+    # Up to the interruption the resumed run is the uninterrupted run (same seed, same data, same updates).
+    before = tr["step"] <= 25
+    np.testing.assert_allclose(tr.loc[before, "actor_loss"], ref_tr.loc[ref_tr["step"] <= 25, "actor_loss"],
+                               rtol=1e-5)
+    assert not resumed.checkpoint_dir.exists()
+    assert resumed.read_spec().agent.encoder == "d4pg"
+
+
+def test_pixel_task_horizon_follows_the_action_repeat_and_reward_scaling_keeps_frames(tmp_path, store):
+    """A custom dm_control task's horizon is 1000 control steps / action repeat (the pixel buffer's frame
+    ring is sized by it); IQL's reward scaling keeps pixel offline data pixel data (stacks by index)."""
+    from rlpd_cli.data.pixels import PixelOfflineData
+    from rlpd_cli.envs.registry import get_task
+
+    task = get_task(task_entry(pixel_dataset(tmp_path, episodes=2, length=5)))
+    assert task.horizon == 125
+    assert get_task(TaskEntry(name="c", env="dmc:cartpole-swingup", pixels=True)).horizon == 500
+    data = task.load_dataset()
+    scaled = data.with_reward_scale(2.0)
+    assert isinstance(scaled, PixelOfflineData) and scaled.frame_stack == data.frame_stack == 3
+    idx = np.arange(data.size)
+    a, b = data.gather(idx), scaled.gather(idx)
+    np.testing.assert_array_equal(a["observations"], b["observations"])
+    np.testing.assert_allclose(b["rewards"], 2.0 * a["rewards"])
