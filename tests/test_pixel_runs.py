@@ -160,3 +160,57 @@ def test_pixel_task_horizon_follows_the_action_repeat_and_reward_scaling_keeps_f
     a, b = data.gather(idx), scaled.gather(idx)
     np.testing.assert_array_equal(a["observations"], b["observations"])
     np.testing.assert_allclose(b["rewards"], 2.0 * a["rewards"])
+
+
+REPO = Path(__file__).resolve().parent.parent
+VD4RL_SUITE = REPO / "suites" / "vd4rl.yaml"
+
+
+def test_vd4rl_suite_is_the_papers_grid(tmp_path):
+    from rlpd_cli import api
+
+    runs = api.plan(VD4RL_SUITE, tmp_path / "out")
+    assert len(runs) == 6 * 3 * 10
+    steps = {r.spec.task.name: r.spec.budget.steps for r in runs}
+    assert steps == {f"vd4rl-{env}-{level}": n for env, n in
+                     (("walker-walk", 55_000), ("cheetah-run", 155_000), ("humanoid-walk", 1_505_000))
+                     for level in ("medium", "expert")}  # 10%DMC: frames / action repeat 2
+    by_variant = {r.spec.variant: r.spec.agent for r in runs}
+    assert sorted(by_variant) == ["bc", "online", "rlpd"]
+    for agent in by_variant.values():
+        assert (agent.encoder, agent.batch_size) == ("d4pg", 256)
+    rlpd, online, bc = by_variant["rlpd"], by_variant["online"], by_variant["bc"]
+    assert (rlpd.ensemble_size, rlpd.num_min_qs, rlpd.utd, rlpd.offline_batch_size) == (10, 1, 1, 128)
+    assert not rlpd.backup_entropy and rlpd.num_layers == 2 and rlpd.init_temperature == 0.1
+    assert online.offline_batch_size == 0 and not online.uses_offline_data
+    assert bc.algo == "bc" and bc.offline_only
+
+
+def test_vd4rl_suite_runs_on_a_standin_in_vd4rl_dir_and_a_missing_dataset_is_one_error(tmp_path, store):
+    """The shipped suite on a V-D4RL-format stand-in (64×64 walker frames, |A| = 6) found via $VD4RL_DIR, shrunk
+    by --set; without the data: one error naming VD4RL_DIR, no run directory, no traceback."""
+    args = [sys.executable, "-m", "rlpd_cli", "run", str(VD4RL_SUITE), "--tasks", "vd4rl-walker-walk-medium",
+            "--variants", "rlpd", "--seeds", "1"]
+    env = {k: v for k, v in os.environ.items() if k != "VD4RL_DIR"}
+    missing = subprocess.run([*args, "--out", str(tmp_path / "none")], capture_output=True, text=True,
+                             timeout=300, env=env)
+    assert missing.returncode != 0 and "VD4RL_DIR" in missing.stderr
+    assert "Traceback" not in missing.stdout + missing.stderr and not list(find_run_dirs(tmp_path / "none"))
+
+    root = tmp_path / "vd4rl"
+    for k in range(2):
+        write_vd4rl_episode(root / "main" / "walker_walk" / "medium" / "64px", 30, act_dim=6, first_id=31 * k,
+                            size=64, stamp=f"2022010{k + 1}T000000")
+    tiny = ["budget.steps=20", "budget.start_training=10", "budget.eval_every=20", "budget.eval_episodes=1",
+            "budget.log_every=10", "agent.ensemble_size=2", "agent.hidden_dim=16", "agent.batch_size=8"]
+    out = tmp_path / "out"
+    result = subprocess.run([*args, "--out", str(out), *[x for s in tiny for x in ("--set", s)]],
+                            capture_output=True, text=True, timeout=600, env={**env, "VD4RL_DIR": str(root)})
+    assert result.returncode == 0, result.stdout + result.stderr
+    (rd,) = find_run_dirs(out)
+    assert rd.read_status()["state"] == "done" and rd.read_spec().agent.offline_batch_size == 4
+    ev, tr = pd.read_csv(rd.path / "eval.csv"), pd.read_csv(rd.path / "train.csv")
+    assert list(ev["step"]) == [0, 20] and (ev["episode_length"] == 500).all()
+    assert ev["normalized_score"].notna().all()  # return / 10
+    np.testing.assert_allclose(ev["normalized_score"], ev["episode_return"] / 10)
+    assert list(tr["step"]) == [20] and np.isfinite(tr["critic_loss"]).all()

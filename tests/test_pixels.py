@@ -168,6 +168,26 @@ def test_pixel_buffer_save_load_roundtrip(tmp_path):
         assert np.array_equal(value, again.gather(np.arange(again.size))[key])
 
 
+def test_pixel_buffer_checkpoint_holds_only_written_frames_and_survives_the_ring_wrap(tmp_path):
+    buf = PixelReplayBuffer((4, 4, 9), act_dim=1, capacity=1000, horizon=5)
+    obs_seq = _episode_obs(list(range(4)))
+    for t in range(3):
+        buf.insert(obs_seq[t], np.zeros(1, np.float32), 0.0, 1.0, obs_seq[t + 1])
+    buf.save(tmp_path / "early.npz")
+    with np.load(tmp_path / "early.npz") as f:
+        assert f["frames"].shape == (4, 4, 4, 3)  # 4 frames written, not the ring's 1206 slots
+    small = PixelReplayBuffer((4, 4, 9), act_dim=1, capacity=5, horizon=5)  # 12 frame slots
+    for episode in range(4):  # 4 episodes of 5 steps: the frame ring wraps several times
+        obs_seq = _episode_obs([10 * episode + v for v in range(6)])
+        for t in range(5):
+            small.insert(obs_seq[t], np.full(1, t, np.float32), float(t), 1.0, obs_seq[t + 1])
+    small.save(tmp_path / "wrapped.npz")
+    again = PixelReplayBuffer.load(tmp_path / "wrapped.npz")
+    assert again.size == small.size > 0 and again._frames_written == small._frames_written
+    for key, value in small.gather(np.arange(small.size)).items():
+        assert np.array_equal(value, again.gather(np.arange(again.size))[key])
+
+
 def test_mixed_sampler_serves_pixel_buffers_and_offline_data(tmp_path, store):
     from rlpd_cli.data.store import load_raw
 

@@ -195,9 +195,11 @@ class PixelReplayBuffer:
                             batch["next_observations"][t])
 
     def save(self, path: str | Path) -> None:
-        """The whole ring state (frames once), uncompressed."""
+        """The whole ring state (frames once), uncompressed; only the frame slots written so far (a buffer
+        sized for a long run is mostly empty at its early checkpoints)."""
+        written = min(self._frames_written, self.num_frames)
         np.savez(path, obs_shape=np.asarray(self.obs_shape), capacity=self.capacity, horizon=self.horizon,
-                 frames=self.frames, windows=self.windows, actions=self.actions, rewards=self.rewards,
+                 frames=self.frames[:written], windows=self.windows, actions=self.actions, rewards=self.rewards,
                  masks=self.masks, counters=np.asarray([self._frames_written, self._head, self._size]),
                  last_ids=self._last_ids if self._last_ids is not None else np.zeros(0, np.int64),
                  last_next=self._last_next if self._last_next is not None else np.zeros(0, np.uint8))
@@ -210,8 +212,10 @@ class PixelReplayBuffer:
                 raise ValueError(f"pixel buffer saved with capacity {saved_capacity}, asked for {capacity}")
             buf = cls(tuple(int(d) for d in f["obs_shape"]), f["actions"].shape[1], saved_capacity,
                       int(f["horizon"]))
-            for name in ("frames", "windows", "actions", "rewards", "masks"):
+            for name in ("windows", "actions", "rewards", "masks"):
                 getattr(buf, name)[...] = f[name]
+            frames = f["frames"]
+            buf.frames[:len(frames)] = frames
             buf._frames_written, buf._head, buf._size = (int(v) for v in f["counters"])
             if f["last_ids"].size:
                 buf._last_ids, buf._last_next = np.asarray(f["last_ids"]), np.asarray(f["last_next"])
