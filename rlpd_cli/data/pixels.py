@@ -186,8 +186,10 @@ class PixelReplayBuffer:
         }
         return {k: v.reshape(idx.shape + v.shape[1:]) for k, v in batch.items()}
 
-    def extend(self, offline: OfflineData, chunk: int = 10_000) -> None:
-        """Copy offline transitions in (SACfD's buffer initialization), episode by episode, frames once."""
+    def extend(self, offline: OfflineData, chunk: int = 1_000) -> None:
+        """Copy offline transitions in (SACfD's / BC's buffer initialization), episode by episode, frames once.
+
+        A chunk is gathered as stacks first (2 · 36,864 B per 64×64 transition: 74 MB per 1,000)."""
         for start in range(0, offline.size, chunk):
             batch = offline.gather(np.arange(start, min(start + chunk, offline.size)))
             for t in range(len(batch["rewards"])):
