@@ -60,6 +60,13 @@ class PixelOfflineData(OfflineData):
     def obs_dim(self) -> int:
         return int(np.prod(self.obs_shape))
 
+    def with_reward_scale(self, factor: float) -> PixelOfflineData:
+        """The same frames with training rewards multiplied by `factor` (views, nothing copied)."""
+        scaled = super().with_reward_scale(factor)
+        return PixelOfflineData(self.observations, self.actions, self.raw_rewards, self.terminals,
+                                self.episode_lengths, frame_stack=self.frame_stack, reward_fn=scaled.reward_fn,
+                                source=self.source)
+
     def window_rows(self, idx: np.ndarray) -> np.ndarray:
         """Frame rows [..., S + 1] of transitions `idx`: obs = [..., :S], next obs = [..., 1:]."""
         idx = np.asarray(idx, np.int64)
@@ -179,8 +186,10 @@ class PixelReplayBuffer:
         }
         return {k: v.reshape(idx.shape + v.shape[1:]) for k, v in batch.items()}
 
-    def extend(self, offline: OfflineData, chunk: int = 10_000) -> None:
-        """Copy offline transitions in (SACfD's buffer initialization), episode by episode, frames once."""
+    def extend(self, offline: OfflineData, chunk: int = 1_000) -> None:
+        """Copy offline transitions in (SACfD's / BC's buffer initialization), episode by episode, frames once.
+
+        A chunk is gathered as stacks first (2 · 36,864 B per 64×64 transition: 74 MB per 1,000)."""
         for start in range(0, offline.size, chunk):
             batch = offline.gather(np.arange(start, min(start + chunk, offline.size)))
             for t in range(len(batch["rewards"])):
@@ -188,9 +197,11 @@ class PixelReplayBuffer:
                             batch["next_observations"][t])
 
     def save(self, path: str | Path) -> None:
-        """The whole ring state (frames once), uncompressed."""
+        """The whole ring state (frames once), uncompressed; only the frame slots written so far (a buffer
+        sized for a long run is mostly empty at its early checkpoints)."""
+        written = min(self._frames_written, self.num_frames)
         np.savez(path, obs_shape=np.asarray(self.obs_shape), capacity=self.capacity, horizon=self.horizon,
-                 frames=self.frames, windows=self.windows, actions=self.actions, rewards=self.rewards,
+                 frames=self.frames[:written], windows=self.windows, actions=self.actions, rewards=self.rewards,
                  masks=self.masks, counters=np.asarray([self._frames_written, self._head, self._size]),
                  last_ids=self._last_ids if self._last_ids is not None else np.zeros(0, np.int64),
                  last_next=self._last_next if self._last_next is not None else np.zeros(0, np.uint8))
@@ -203,9 +214,28 @@ class PixelReplayBuffer:
                 raise ValueError(f"pixel buffer saved with capacity {saved_capacity}, asked for {capacity}")
             buf = cls(tuple(int(d) for d in f["obs_shape"]), f["actions"].shape[1], saved_capacity,
                       int(f["horizon"]))
-            for name in ("frames", "windows", "actions", "rewards", "masks"):
+            for name in ("windows", "actions", "rewards", "masks"):
                 getattr(buf, name)[...] = f[name]
+            frames = f["frames"]
+            buf.frames[:len(frames)] = frames
             buf._frames_written, buf._head, buf._size = (int(v) for v in f["counters"])
             if f["last_ids"].size:
                 buf._last_ids, buf._last_next = np.asarray(f["last_ids"]), np.asarray(f["last_next"])
         return buf
+
+
+def replay_buffer_for(task, act_dim: int, capacity: int, offline: OfflineData | None = None):
+    """The online replay buffer for `task`: a ReplayBuffer of float vectors for state tasks, a
+    PixelReplayBuffer (frames once) for pixel tasks. `offline` is the data that `extend` will copy in
+    (buffer: initialize): its episodes may be shorter than the task's horizon, and each episode costs one
+    frame more than its transitions, so the frame ring is sized for its shortest episode.
+    Returns (buffer, obs_dim for the agent: an int, or the (H, W, 3·S) shape of a pixel observation).
+    """
+    from rlpd_cli.data.buffer import ReplayBuffer
+
+    if not task.pixels:
+        return ReplayBuffer(task.obs_dim, act_dim, capacity), task.obs_dim
+    horizon = task.horizon
+    if offline is not None and len(offline.episode_lengths):
+        horizon = max(1, min(horizon, int(np.min(offline.episode_lengths))))
+    return PixelReplayBuffer(task.obs_shape, act_dim, capacity, horizon=horizon), task.obs_shape
