@@ -13,10 +13,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from rlpd_cli import train
-from rlpd_cli.results import RunDir, find_run_dirs
+from rlpd_cli.results import find_run_dirs
 from rlpd_cli.specs import Budget, RunSpec, TaskEntry, resolve_agent
 from tests.test_pixels import write_vd4rl_episode
+from tests.train_util import run_to_end
 
 SIZE = 32  # the smallest image the D4PG trunk takes (32 → 15 → 7 → 3 → 1)
 ENV_KWARGS = {"image_size": SIZE, "action_repeat": 8}  # 1000 control steps / 8 = 125-step episodes
@@ -80,27 +80,6 @@ variants:
     # symmetric sampling: 2 of the 8 rows offline (the half statistics exist only when both halves do)
     assert pd.read_csv(runs["rlpd"].path / "train.csv")["q_mean_offline"].notna().all()
     assert pd.read_csv(runs["online"].path / "train.csv")["q_mean_offline"].isna().all()
-
-
-def run_to_end(spec: RunSpec, path: Path, stop_at: int | None = None, monkeypatch=None) -> RunDir:
-    """train.run in this process; with stop_at, a stop request lands after the update at that step."""
-    run_dir = RunDir(path)
-    run_dir.write_spec(spec)
-    if stop_at is not None:
-        real = train.check_finite
-
-        def stop_then_check(metrics, step):
-            if step == stop_at:
-                train.request_stop()
-            real(metrics, step)
-
-        monkeypatch.setattr(train, "check_finite", stop_then_check)
-        with pytest.raises(KeyboardInterrupt):
-            train.run(spec, run_dir)
-        train._stop_requested.clear()
-        monkeypatch.setattr(train, "check_finite", real)
-    train.run(spec, run_dir)
-    return run_dir
 
 
 @pytest.mark.parametrize("variant", [{"offline_ratio": 0.5}, {"algo": "bc"}], ids=["rlpd", "bc"])

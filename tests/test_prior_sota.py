@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from rlpd_cli import agents, train
+from rlpd_cli import agents
 from rlpd_cli.agents import bc, iql
 from rlpd_cli.errors import SuiteError
 from rlpd_cli.plan import plan_suite
@@ -21,6 +21,7 @@ from rlpd_cli.report.curves import first_step_reaching, task_curve
 from rlpd_cli.report.synthetic import write_run
 from rlpd_cli.results import RunDir
 from rlpd_cli.specs import AgentConfig, Budget, RunSpec, TaskEntry, load_suite, resolve_agent
+from tests.train_util import run_to_end
 
 OBS, ACT = 3, 2
 TINY_IQL = resolve_agent([{"hidden_dim": 16, "batch_size": 8, "utd": 2}], {"algo": "iql_finetune"})
@@ -117,28 +118,6 @@ LOOP_BUDGET = Budget(steps=40, start_training=10, eval_every=20, eval_episodes=1
 def loop_spec(algo: str = "iql_finetune", budget: Budget = LOOP_BUDGET, task: str = "pointmaze-umaze") -> RunSpec:
     return RunSpec(suite="t", task=TaskEntry(name=task), variant=algo, seed=0,
                    agent=resolve_agent([LOOP_AGENT], {"algo": algo}), budget=budget)
-
-
-def run_to_end(spec: RunSpec, path: Path, stop_at: int | None = None, monkeypatch=None) -> RunDir:
-    """train.run in this process; with stop_at, a stop request lands after the update at that logged step."""
-    run_dir = RunDir(path)
-    run_dir.write_spec(spec)
-    if stop_at is not None:
-        real = train.check_finite
-
-        def stop_then_check(metrics, step):
-            if step == stop_at:
-                train.request_stop()
-            real(metrics, step)
-
-        monkeypatch.setattr(train, "check_finite", stop_then_check)
-        with pytest.raises(KeyboardInterrupt):
-            train.run(spec, run_dir)
-        train._stop_requested.clear()
-        monkeypatch.setattr(train, "check_finite", real)
-        assert (run_dir.checkpoint_dir / "loop.json").exists()
-    train.run(spec, run_dir)
-    return run_dir
 
 
 def read_logs(run_dir: RunDir) -> tuple[pd.DataFrame, pd.DataFrame]:
