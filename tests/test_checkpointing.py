@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import signal
 import subprocess
 import sys
 
@@ -12,18 +11,12 @@ import numpy as np
 import pandas as pd
 
 from rlpd_cli.results import find_run_dirs
-from tests.test_runner import _wait_for, statuses, tiny_suite
+from tests.test_runner import ctrl_c_after_step, tiny_suite
 
 
 def test_truncated_checkpoint_falls_back_to_the_previous_one_and_says_so(tmp_path, minari_store):
     out = tmp_path / "out"
-    suite = tiny_suite(tmp_path, steps=600)  # checkpoint_every 100
-    cmd = [sys.executable, "-m", "rlpd_cli", "run", str(suite), "--out", str(out)]
-    launcher = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    _wait_for(lambda: next((s for s in statuses(out).values() if s.get("step", 0) > 250), None))
-    launcher.send_signal(signal.SIGINT)
-    output, _ = launcher.communicate(timeout=120)
-    assert launcher.returncode == 130, output
+    cmd, output = ctrl_c_after_step(tiny_suite(tmp_path, steps=600), out)  # checkpoint_every 100
     (rd,) = find_run_dirs(out)
     newest, previous = rd.path / "checkpoint", rd.path / "checkpoint.prev"
     newest_step = json.loads((newest / "loop.json").read_text())["step"]

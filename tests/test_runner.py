@@ -155,15 +155,21 @@ def test_sigkilled_worker_is_failed_and_the_other_run_finishes(tmp_path, minari_
     assert "Traceback" not in output and "did not finish" in output
 
 
-def test_ctrl_c_interrupts_and_the_same_command_resumes(tmp_path, minari_store):
-    out = tmp_path / "out"
-    suite = tiny_suite(tmp_path, steps=1200)
+def ctrl_c_after_step(suite: Path, out: Path, step: int = 250) -> tuple[list[str], str]:
+    """`rlpd run SUITE --out OUT` as a terminal would run it, Ctrl-C (SIGINT) once a run has passed `step`.
+    Asserts the launcher exits 130; returns the command (to run it again) and the launcher's output."""
     cmd = [sys.executable, "-m", "rlpd_cli", "run", str(suite), "--out", str(out)]
     launcher = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    _wait_for(lambda: next((s for s in statuses(out).values() if s.get("step", 0) > 250), None))
+    _wait_for(lambda: next((s for s in statuses(out).values() if s.get("step", 0) > step), None))
     launcher.send_signal(signal.SIGINT)
     output, _ = launcher.communicate(timeout=120)
     assert launcher.returncode == 130, output
+    return cmd, output
+
+
+def test_ctrl_c_interrupts_and_the_same_command_resumes(tmp_path, minari_store):
+    out = tmp_path / "out"
+    cmd, output = ctrl_c_after_step(tiny_suite(tmp_path, steps=1200), out)
     assert "Resume with the same command" in output
     (status,) = statuses(out).values()
     assert status["state"] == "interrupted"
