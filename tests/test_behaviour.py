@@ -255,11 +255,18 @@ def test_without_behaviour_policies_there_are_no_generated_tasks(tmp_path, monke
 
 
 @pytest.mark.parametrize("suite", ["locomotion-cpu.yaml", "narrow-cpu.yaml"])
-def test_new_suites_validate_once_hopper_policies_exist(suite, tiny_policies, monkeypatch):
-    """Their -gen tasks exist where behaviour policies do (shipped ones, or RLPD_BEHAVIOUR_POLICIES)."""
+def test_cpu_suites_validate_with_the_shipped_policies(suite):
+    """Their -gen tasks (HalfCheetah medium-replay, Hopper expert-narrow) come from the policies in the package."""
+    assert {"hopper", "halfcheetah"} <= set(SHIPPED)
+    result = rlpd("validate", str(SUITES / suite))
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_narrow_suite_validates_with_your_own_hopper_policies(tiny_policies, monkeypatch):
+    """RLPD_BEHAVIOUR_POLICIES replaces the shipped policies: the narrow task then reads yours."""
     _, policies, *_ = tiny_policies
     monkeypatch.setenv("RLPD_BEHAVIOUR_POLICIES", str(policies))
-    result = rlpd("validate", str(SUITES / suite))
+    result = rlpd("validate", str(SUITES / "narrow-cpu.yaml"))
     assert result.returncode == 0, result.stdout + result.stderr
 
 
