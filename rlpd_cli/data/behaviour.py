@@ -25,13 +25,12 @@ it, before the expert), re-evaluates them and the uniform policy on more episode
 files `policies/<body>-{medium,expert}.msgpack`, `<body>-medium-replay.npz` and `<body>.json` (the record:
 reference scores, cost, chosen steps). Generating a dataset then only reads these files.
 
-Narrow demonstrations (`rlpd/hopper/expert-narrow-v0`, task `hopper-expert-narrow-gen`): 15 stochastic
-episodes of the Hopper expert, ~15k transitions on one state manifold, the Adroit/AntMaze regime of the
-paper's Fig. 7 (few expert demonstrations, high UTD) on a body a CPU can run. Hopper rather than
-HalfCheetah, because Hopper ends an episode when it falls: an action the data never shows that the critic
-over-values leads off the manifold and terminates, so over-estimation costs score at once, which is where
-LayerNorm's bounded extrapolation should matter for the score and not only for q_max. (A sparse-reward
-variant would add a second change, the reward, to a comparison meant to isolate the data's width.)
+Narrow demonstrations (`rlpd/<body>/expert-narrow-v0`, task `<body>-expert-narrow-gen`): 15 stochastic
+episodes of the body's expert, 10k-15k transitions on one state manifold, the Adroit/AntMaze regime of the
+paper's Fig. 7 (few expert demonstrations, high UTD) on bodies a CPU can run. Hopper ends an episode when it
+falls, so an over-valued action off the data's manifold costs score at once; but the data must also be better
+under the learner's discounted objective than what the agent finds alone, which our Hopper expert (a
+balancing policy, ~1.1 reward per step) is not (docs/results.md, section 6d); HalfCheetah's (~4.35 per step) is.
 
 Import-light: jax, gymnasium and minari are imported inside functions.
 """
@@ -646,7 +645,6 @@ class LocomotionDataset:
 
 DATASET_SIZE = 100_000  # transitions of random / medium / expert (D4RL: 1M; seconds to roll out here)
 NARROW_EPISODES = 15
-NARROW_BODY = "hopper"
 
 
 def shipped_bodies() -> tuple[str, ...]:
@@ -655,15 +653,14 @@ def shipped_bodies() -> tuple[str, ...]:
 
 
 def generated_datasets() -> dict[str, LocomotionDataset]:
-    """The registered generated datasets, by dataset id: every level of every shipped body, and the narrow
-    expert data of NARROW_BODY."""
+    """The registered generated datasets, by dataset id: every level of every shipped body, and its narrow
+    expert data (NARROW_EPISODES episodes of the expert)."""
     out = {}
     for body in shipped_bodies():
         for level in LEVELS:
             out[f"rlpd/{body}/{level}-v0"] = LocomotionDataset(body, level, DATASET_SIZE)
-        if body == NARROW_BODY:
-            narrow = LocomotionDataset(body, "expert-narrow", NARROW_EPISODES)
-            out[narrow.dataset_id] = narrow
+        narrow = LocomotionDataset(body, "expert-narrow", NARROW_EPISODES)
+        out[narrow.dataset_id] = narrow
     return out
 
 

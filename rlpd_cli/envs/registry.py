@@ -29,7 +29,7 @@ Generated locomotion (`<body>-<level>-gen`, body hopper / halfcheetah; rlpd_cli/
   recipe redone here with our own SAC on the v5 bodies (random, medium, medium-replay, expert,
   medium-expert), rolled out on first use from the behaviour policies shipped in rlpd_cli/data/policies/.
   Score = 100 (R - random) / (expert - random) with the generated random and expert policies' returns (so
-  it means what D4RL's normalized score means, against OUR expert, not D4RL's). `hopper-expert-narrow-gen`:
+  it means what D4RL's normalized score means, against OUR expert, not D4RL's). `<body>-expert-narrow-gen`:
   15 expert episodes only, the narrow-data regime of the paper's Fig. 7 (see behaviour.py).
 PointMaze (embedded, generated, never downloaded; rlpd_cli/data/generate.py): `PointMaze_*-v3` with
   continuing_task=False (terminates at the goal), fixed far-apart evaluation start/goal, horizons 300 / 600 /
