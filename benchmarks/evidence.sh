@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Reproduces the evidence in docs/results.md with the project's own commands (~3 h on 2 CPU cores: 10 x 3 quickstart seeds,
+# Reproduces the evidence in docs/results.md with the project's own commands (~5 h on 2 CPU cores: 10 x 3 quickstart seeds,
 # the batch-256 baseline, 4 x 5 hypothesis seeds at 8k steps, 3 x 5 prior-SoTA seeds).
 # Each experiment gets its own results root so that each report holds exactly one comparison.
 set -euo pipefail
@@ -24,6 +24,16 @@ rlpd ablate --factor sampling --seeds 3 --set agent.batch_size=256 --out "$OUT/s
 rlpd run suites/prior-sota.yaml --out "$OUT/prior-sota"
 python benchmarks/collapse_stats.py "$OUT/prior-sota"
 
-for d in main main-b256 collapse layernorm sampling prior-sota; do
+# 6. Real MuJoCo bodies on D4RL-style data made here (issue 13; docs/results.md section 6).
+rlpd run suites/locomotion-cpu.yaml --out "$OUT/locomotion"          # 25 runs, 84 core-minutes
+rlpd run suites/narrow-cpu.yaml --variants rlpd,rlpd-no-ln --out "$OUT/narrow"   # 10 runs, 47 core-minutes
+# The workflow ablations and the UTD sweep, one level each against the suite's RLPD (3 seeds; same root as the
+# suite, so that one report holds them all; --levels picks only the level that differs from the base agent).
+for f in "cdq off" "entropy off" "utd 1,5" "depth 3"; do
+  set -- $f
+  rlpd ablate --suite suites/locomotion-cpu.yaml --factor "$1" --levels "$2" --seeds 3 --out "$OUT/locomotion"
+done
+
+for d in main main-b256 collapse layernorm sampling prior-sota locomotion narrow; do
   rlpd report "$OUT/$d" --out "$OUT/$d/report"
 done
