@@ -398,11 +398,16 @@ def data_generate(
     """Build an embedded dataset (written with minari's own API). No download.
 
     PointMaze: a scripted expert. `<body>-<level>-gen`: D4RL-style rollouts of the shipped SAC behaviour
-    policies. With --policies: the same generator on your own env's policies, as rlpd/NAME/LEVEL-v0.
+    policies. `dmc-cartpole-swingup-<level>-gen`: V-D4RL-format 64px npz episodes of the shipped state SAC
+    policies, rendered every step. With --policies: the same generator on your own env's policies, as
+    rlpd/NAME/LEVEL-v0.
     """
+    import time
+
     from rlpd_cli.data.store import generate_dataset
     from rlpd_cli.runner import progress_callback
 
+    started = time.perf_counter()
     with progress_callback(console, f"generating {name}") as cb:
         if policies is not None:
             from rlpd_cli.data.behaviour import generate_from_policies
@@ -411,8 +416,12 @@ def data_generate(
         else:
             dataset_id = generate_dataset(name, progress=cb, force=force)
     from rlpd_cli.data.behaviour import dataset_summary
+    from rlpd_cli.data.pixel_behaviour import pixel_summary
+    from rlpd_cli.data.vd4rl import is_generated_vd4rl_ref
 
-    console.print(f"[green]generated[/] {dataset_id}  {dataset_summary(dataset_id)}")
+    summary = pixel_summary(dataset_id) if is_generated_vd4rl_ref(dataset_id) else dataset_summary(dataset_id)
+    console.print(f"[green]generated[/] {dataset_id}  {summary}  ({time.perf_counter() - started:.0f} s)",
+                  highlight=False)
 
 
 @data_app.command("train-behaviour")

@@ -116,6 +116,12 @@ def behaviour_config(act_dim: int):
 
 
 def make_env(env_id: str):
+    """A gymnasium env id, or `dmc:DOMAIN-TASK`: a dm_control task's flat proprio observations at action
+    repeat 2 (its own 500-step limit; rlpd_cli/envs/dmc.py), as V-D4RL's behaviour policies saw them."""
+    if env_id.startswith("dmc:"):
+        from rlpd_cli.envs.dmc import make_dmc_env
+
+        return make_dmc_env(env_id.removeprefix("dmc:"))
     from rlpd_cli.envs.wrappers import make_quiet, standard_env
 
     return standard_env(make_quiet(env_id, max_episode_steps=HORIZON))

@@ -1,7 +1,8 @@
 """Embedded datasets: a scripted PointMaze expert written out as real Minari datasets.
 
 (The locomotion datasets `rlpd/<body>/<level>-v0`, rolled out from shipped SAC behaviour policies, are
-defined in behaviour.py; `all_embedded()` lists both kinds, and each has a `write` method.)
+defined in behaviour.py, the V-D4RL-format pixel datasets `rlpd-vd4rl/<domain_task>/<level>` in
+pixel_behaviour.py; `all_embedded()` lists every kind, and each has a `write` method.)
 
 The quickstart needs offline data without a download, so we generate it. The expert runs a BFS over the
 maze cells (`env.unwrapped.maze.maze_map`) toward the goal cell and PD-controls the ball to the centre of
@@ -26,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rlpd_cli.data.behaviour import LocomotionDataset, generated_datasets
+from rlpd_cli.data.pixel_behaviour import PixelDataset, pixel_datasets
 from rlpd_cli.envs.mazes import POINTMAZE_EVAL_MAPS, G, R
 
 # Far-apart fixed evaluation pairs (random pairs give an untrained policy 0-0.3 success: STACK.md).
@@ -68,12 +70,13 @@ EMBEDDED: dict[str, EmbeddedDataset] = {d.dataset_id: d for d in (
 )}
 
 
-def all_embedded() -> dict[str, EmbeddedDataset | LocomotionDataset]:
-    """EMBEDDED plus the D4RL-style locomotion datasets of the behaviour policies in place (behaviour.py)."""
-    return {**EMBEDDED, **generated_datasets()}
+def all_embedded() -> dict[str, EmbeddedDataset | LocomotionDataset | PixelDataset]:
+    """EMBEDDED plus the D4RL-style locomotion datasets of the behaviour policies in place (behaviour.py) and
+    the V-D4RL-style pixel datasets of the shipped dm_control behaviour policies (pixel_behaviour.py)."""
+    return {**EMBEDDED, **generated_datasets(), **pixel_datasets()}
 
 
-def find_embedded(name: str) -> EmbeddedDataset | LocomotionDataset | None:
+def find_embedded(name: str) -> EmbeddedDataset | LocomotionDataset | PixelDataset | None:
     """By dataset id ('rlpd/pointmaze-umaze-diverse-v0'), short name ('pointmaze-umaze-diverse') or the
     name of the task that uses it ('pointmaze-umaze')."""
     every = all_embedded()

@@ -10,7 +10,8 @@ A dataset reference (what a task or a suite's `dataset:` names) is one of:
 - a path to a Minari dataset directory, to a D4RL-layout `.hdf5` file, or to a folder of V-D4RL npz episodes.
 The embedded datasets (`rlpd/pointmaze-*`, and `rlpd/<body>/<level>-v0` rolled out from the shipped
 behaviour policies) are Minari datasets that `generate_dataset` writes with minari's
-own API on first use; nothing else is ever fetched implicitly.
+own API on first use; the embedded pixel datasets (`rlpd-vd4rl/<domain_task>/<level>`, pixel_behaviour.py)
+are V-D4RL-format npz folders written the same way, on first use; nothing else is ever fetched implicitly.
 """
 
 from __future__ import annotations
@@ -173,6 +174,8 @@ def _size_mb(path: Path) -> float:
 
 
 def _episodes(ref: str, path: Path) -> int | None:
+    if path.is_dir() and episode_files(path):
+        return len(episode_files(path))  # V-D4RL: one episode per file
     meta = read_metadata(ref) if path.is_dir() else None
     if meta is not None:
         return meta.get("total_episodes")
@@ -312,8 +315,11 @@ def generate_dataset(name: str, progress: Callable[[int, int], None] | None = No
 
 
 def generate_spec(spec, progress: Callable[[int, int], None] | None = None, force: bool = False) -> str:
-    """Write a dataset spec (anything with dataset_id, name and write(progress=...)) into the store, once."""
-    target = datasets_root() / spec.dataset_id
+    """Write a dataset spec (anything with dataset_id, name and write(progress=...)) into the store, once.
+
+    A spec that is not a Minari dataset says where it lives and when it is complete (`target()`,
+    `is_complete(path)`: the V-D4RL-format pixel data of pixel_behaviour.py)."""
+    target = spec.target() if hasattr(spec, "target") else datasets_root() / spec.dataset_id
     # Workers starting together must not generate the same dataset twice (or read a half-written one).
     lock_dir = datasets_root() / ".rlpd-locks"
     lock_dir.mkdir(parents=True, exist_ok=True)
@@ -326,8 +332,11 @@ def generate_spec(spec, progress: Callable[[int, int], None] | None = None, forc
 
 
 def _generate_locked(spec, target: Path, progress, force: bool) -> str:
-    if target.exists() and not force and minari_data_path(target) is not None \
-            and (minari_data_path(target) / "main_data.hdf5").exists():
+    if hasattr(spec, "is_complete"):
+        complete = spec.is_complete(target)
+    else:
+        complete = minari_data_path(target) is not None and (minari_data_path(target) / "main_data.hdf5").exists()
+    if target.exists() and not force and complete:
         return spec.dataset_id
     if target.exists():
         shutil.rmtree(target)

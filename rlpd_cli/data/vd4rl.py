@@ -12,7 +12,9 @@ and a frame stack never reaches back across `is_first` (the official loader's st
 
 A reference `vd4rl/<domain_task>/<level>` is looked up in $VD4RL_DIR/main/... and then in the store
 (`<datasets root>/vd4rl/main/...`, where `rlpd data import DIR` copies it); a path to a folder of such npz
-files is a reference too.
+files is a reference too. `rlpd-vd4rl/<domain_task>/<level>` is data in the same format made here
+(pixel_behaviour.py), kept in its own root `<datasets root>/rlpd-vd4rl/main/...` and never looked up in
+$VD4RL_DIR, so it cannot be mistaken for (or shadowed by) the real release.
 """
 
 from __future__ import annotations
@@ -28,10 +30,15 @@ from rlpd_cli.errors import DatasetError
 
 KEYS = ("image", "action", "reward", "discount", "is_first", "is_last", "is_terminal")
 RESOLUTION = "64px"
+GENERATED_ROOT = "rlpd-vd4rl"  # V-D4RL-format data made by rlpd (pixel_behaviour.py)
 
 
 def is_vd4rl_ref(ref: str) -> bool:
-    return ref.startswith("vd4rl/")
+    return ref.startswith(("vd4rl/", f"{GENERATED_ROOT}/"))
+
+
+def is_generated_vd4rl_ref(ref: str) -> bool:
+    return ref.startswith(f"{GENERATED_ROOT}/")
 
 
 def episode_files(folder: Path) -> list[Path]:
@@ -39,7 +46,9 @@ def episode_files(folder: Path) -> list[Path]:
     return sorted(folder.glob("*.npz")) if folder.is_dir() else []
 
 
-def vd4rl_roots(datasets_root: Path) -> list[Path]:
+def vd4rl_roots(datasets_root: Path, ref: str = "vd4rl/") -> list[Path]:
+    if is_generated_vd4rl_ref(ref):
+        return [datasets_root / GENERATED_ROOT]
     roots = []
     if os.environ.get("VD4RL_DIR"):
         roots.append(Path(os.environ["VD4RL_DIR"]).expanduser())
@@ -49,17 +58,21 @@ def vd4rl_roots(datasets_root: Path) -> list[Path]:
 
 def resolve_vd4rl(ref: str, datasets_root: Path) -> Path | None:
     """`vd4rl/walker_walk/medium` -> the 64px folder holding its episodes, or None."""
-    rel = ref.split("/", 1)[1]
-    for root in vd4rl_roots(datasets_root):
-        folder = root / "main" / rel / RESOLUTION
+    for folder in vd4rl_folders(ref, datasets_root):
         if episode_files(folder):
             return folder
     return None
 
 
-def where_looked_vd4rl(ref: str, datasets_root: Path) -> str:
+def vd4rl_folders(ref: str, datasets_root: Path) -> list[Path]:
+    """Where `ref`'s 64px folder may be, in lookup order."""
     rel = ref.split("/", 1)[1]
-    return ", ".join(str(root / "main" / rel / RESOLUTION) for root in vd4rl_roots(datasets_root)) + " (VD4RL_DIR)"
+    return [root / "main" / rel / RESOLUTION for root in vd4rl_roots(datasets_root, ref)]
+
+
+def where_looked_vd4rl(ref: str, datasets_root: Path) -> str:
+    where = ", ".join(str(folder) for folder in vd4rl_folders(ref, datasets_root))
+    return where if is_generated_vd4rl_ref(ref) else where + " (VD4RL_DIR)"
 
 
 def read_episode(path: Path) -> dict[str, np.ndarray]:

@@ -19,6 +19,7 @@ speed (turning multisampling off too is ~4× faster but loses the antialiased ed
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -135,6 +136,47 @@ class DMCEnv(gym.Env):
 
     def close(self) -> None:
         self._env.close()
+
+
+class RecordingDMCEnv(DMCEnv):
+    """A state env (flat proprio observations, for a state behaviour policy) that also renders every step
+    exactly as DMCEnv(pixels=True) does (same size, camera, shadow map, moment after the action repeat) and
+    records the episode in V-D4RL's rows (vd4rl.py): row 0 = the reset (zero action, reward 0, discount 1),
+    row i = the action taken at i-1, the reward and discount on arriving at i. Each finished episode goes to
+    `on_episode(reset_seed, rows)`; that is how V-D4RL was recorded (PIXELS.md) and how
+    rlpd_cli/data/pixel_behaviour.py makes its datasets."""
+
+    def __init__(self, name: str, on_episode: Callable[[int | None, dict[str, np.ndarray]], None],
+                 image_size: int = IMAGE_SIZE, action_repeat: int = ACTION_REPEAT, camera: int | None = None):
+        super().__init__(name, pixels=False, image_size=image_size, action_repeat=action_repeat, camera=camera)
+        self._env.physics.model.vis.quality.shadowsize = SHADOW_SIZE  # as in DMCEnv(pixels=True)
+        self.on_episode = on_episode
+        self._seed: int | None = None
+        self._rows: dict[str, list] = {}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = super().reset(seed=seed, options=options)
+        self._seed = seed
+        self._rows = {"image": [self._render()], "action": [np.zeros(self.action_space.shape, np.float32)],
+                      "reward": [0.0], "discount": [1.0], "is_first": [True], "is_last": [False],
+                      "is_terminal": [False]}
+        return obs, info
+
+    def step(self, action: np.ndarray):
+        obs, reward, terminated, truncated, info = super().step(action)
+        rows = self._rows
+        rows["image"].append(self._render())
+        rows["action"].append(np.clip(np.asarray(action, np.float32), -1.0, 1.0))
+        rows["reward"].append(reward)
+        rows["discount"].append(0.0 if terminated else 1.0)
+        rows["is_first"].append(False)
+        rows["is_last"].append(terminated or truncated)
+        rows["is_terminal"].append(terminated)
+        if terminated or truncated:
+            dtypes = {"image": np.uint8, "action": np.float32, "reward": np.float32, "discount": np.float32}
+            self.on_episode(self._seed, {k: np.asarray(v, dtypes.get(k, bool)) for k, v in rows.items()})
+            self._rows = {}
+        return obs, reward, terminated, truncated, info
 
 
 def make_dmc_env(name: str, pixels: bool = False, **kwargs: Any) -> DMCEnv:

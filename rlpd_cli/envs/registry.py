@@ -42,6 +42,11 @@ V-D4RL (paper Sec. 5 "Does RLPD transfer to pixels?", Lu et al. 2022): vd4rl-{wa
   data: the real V-D4RL 64px npz episodes `vd4rl/<domain_task>/<level>`, found under $VD4RL_DIR/main/... or
   imported with `rlpd data import DIR` (rlpd_cli/data/vd4rl.py). Score = return / 10 (the paper's footnote:
   DMC returns are at most 1000). Preset dmc_pixels (Table 2 + the reference pixel config).
+Generated pixels (`dmc-<task>-<level>-gen`, task cartpole-swingup, levels random / medium / expert;
+  rlpd_cli/data/pixel_behaviour.py): V-D4RL's recipe redone here, a state SAC behaviour policy of our own on
+  the task's proprio observations, rolled out with every step rendered as the pixel env renders it; V-D4RL's
+  npz layout under `<datasets root>/rlpd-vd4rl/main/...`, generated on first use (no download, no
+  $VD4RL_DIR). Env, preset and score as for V-D4RL (return / 10).
 dm_control by name: `env: dmc:DOMAIN-TASK` (e.g. dmc:cartpole-swingup) with `pixels: true|false` in the
   task entry; state obs = the suite's observations flattened, pixels as for V-D4RL; horizon 500 agent steps.
 Custom: any gymnasium env id + a Minari id / Minari dir / D4RL-style HDF5; score normalized by the given
@@ -113,11 +118,18 @@ def _vd4rl_names() -> list[str]:
     return [f"vd4rl-{env}-{level}" for env in VD4RL_ENVS for level in VD4RL_LEVELS]
 
 
+def _pixel_generated_tasks() -> dict[str, tuple[str, str]]:
+    """task -> (dm_control task, dataset id): V-D4RL-format data made here (pixel_behaviour.py)."""
+    from rlpd_cli.data.pixel_behaviour import pixel_datasets
+
+    return {d.task: (d.env, d.dataset_id) for d in pixel_datasets().values()}
+
+
 def task_uses_pixels(entry: TaskEntry) -> bool:
     """Whether a suite's task entry trains from pixels (cheap: no env is built)."""
     if entry.pixels is not None:
         return entry.pixels
-    return not entry.is_custom and entry.name in _vd4rl_names()
+    return not entry.is_custom and (entry.name in _vd4rl_names() or entry.name in _pixel_generated_tasks())
 
 
 def _locomotion_names() -> list[str]:
@@ -127,7 +139,7 @@ def _locomotion_names() -> list[str]:
 def task_names() -> list[str]:
     """Every registered task name (cheap: no heavy imports)."""
     return [*ANTMAZE_TASKS, *ADROIT_TASKS, *_locomotion_names(), *_generated_tasks(), *POINTMAZE_TASKS,
-            *_vd4rl_names()]
+            *_vd4rl_names(), *_pixel_generated_tasks()]
 
 
 def _registered(name: str) -> Task:
@@ -192,6 +204,13 @@ def _registered(name: str) -> Task:
             dataset_options=((f"vd4rl/{VD4RL_ENVS[env]}/{VD4RL_LEVELS[level]}",),), score="return",
             ref_min_score=0.0, ref_max_score=1000.0,
             notes="pixels 64x64x3 stacked x3; V-D4RL npz from $VD4RL_DIR or `rlpd data import`")
+    pixel_generated = _pixel_generated_tasks()
+    if name in pixel_generated:
+        env, dataset_id = pixel_generated[name]
+        return Task(
+            name=name, domain="vd4rl", preset="dmc_pixels", env_id=f"dmc:{env}", horizon=DMC_HORIZON, pixels=True,
+            dataset_options=((dataset_id,),), score="return", ref_min_score=0.0, ref_max_score=1000.0,
+            embedded=True, notes="pixels as V-D4RL; npz generated on first use from the shipped state SAC policies")
     close = difflib.get_close_matches(name, task_names(), n=3, cutoff=0.5)
     hint = (f"did you mean {', '.join(close)}?" if close else "run `rlpd tasks` to list them") + \
         " (or give `env:` and `dataset:` for your own task)"
