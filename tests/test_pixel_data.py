@@ -114,7 +114,7 @@ def test_same_seed_writes_the_same_bytes_and_another_seed_other_data(tmp_path, e
 
 
 def test_generated_task_resolves_without_vd4rl_dir_and_trains_through_the_cli(tmp_path, store, monkeypatch):
-    from rlpd_cli.data.store import fetch_command, generate_spec
+    from rlpd_cli.data.store import fetch_command, generate_dataset
     from rlpd_cli.envs.registry import get_task, task_names
     from rlpd_cli.results import find_run_dirs
 
@@ -126,10 +126,17 @@ def test_generated_task_resolves_without_vd4rl_dir_and_trains_through_the_cli(tm
     assert task.normalize(640.0) == pytest.approx(64.0) and task.embedded
     assert not task.dataset_available
     assert fetch_command(task.dataset) == f"`rlpd data generate {TASK}`"
-    # what `rlpd data generate` writes, at test size, into the store (<root>/rlpd-vd4rl/main/...)
-    generate_spec(small())
+    # first use generates it into the store (<root>/rlpd-vd4rl/main/...): here at test size
+    from rlpd_cli.data import generate
+
+    monkeypatch.setattr(generate, "pixel_datasets", lambda: {small().dataset_id: small()})
+    task.ensure_dataset()
     folder = Path(store) / "minari" / "rlpd-vd4rl" / "main" / "cartpole_swingup" / "medium" / "64px"
-    assert len(list(folder.glob("*.npz"))) == 2
+    files = sorted(folder.glob("*.npz"))
+    assert len(files) == 2 and not folder.with_name("64px.part").exists()
+    stamp = files[0].stat().st_mtime_ns
+    assert generate_dataset(TASK) == "rlpd-vd4rl/cartpole_swingup/medium"  # complete: not written again
+    assert files[0].stat().st_mtime_ns == stamp
     task = get_task(TASK)
     assert task.dataset_available and task.dataset == "rlpd-vd4rl/cartpole_swingup/medium"
     monkeypatch.setenv("VD4RL_DIR", str(tmp_path / "elsewhere"))  # the real release's root is never consulted
