@@ -428,7 +428,8 @@ def data_generate(
 def data_train_behaviour(
     body: Annotated[str, typer.Argument(help="hopper | halfcheetah | walker2d, or a name for your own env "
                                              "(with --env).")],
-    env: Annotated[str | None, typer.Option("--env", help="Gymnasium env id for your own body.")] = None,
+    env: Annotated[str | None, typer.Option("--env", help=(
+        "Gymnasium env id for your own body, or dmc:DOMAIN-TASK (dm_control proprio, action repeat 2)."))] = None,
     steps: Annotated[int | None, typer.Option("--steps", min=1, help="Env steps of SAC (default 200000).")] = None,
     work_dir: Annotated[Path | None, typer.Option("--work-dir", help=(
         "Training state (resumable): default ~/.rlpd/behaviour/BODY.") )] = None,

@@ -16,7 +16,7 @@ import pytest
 from typer.testing import CliRunner
 
 from rlpd_cli.cli import app
-from rlpd_cli.data.pixel_behaviour import LEVELS, SHIPPED_POLICY_DIR, PixelDataset, write_pixels
+from rlpd_cli.data.pixel_behaviour import BODIES, LEVELS, SHIPPED_POLICY_DIR, PixelDataset, write_pixels
 from rlpd_cli.errors import DatasetError
 from tests.test_runner import rlpd
 
@@ -44,6 +44,11 @@ def test_shipped_policies_and_their_record():
     assert abs(record["medium_return"] - record["expert_return"] / 3) < record["expert_return"] / 6
     for level in ("medium", "expert"):
         assert (SHIPPED_POLICY_DIR / f"cartpole-swingup-{level}.msgpack").stat().st_size < 1_000_000
+    # the documented retraining command is the one that made them
+    body = BODIES["cartpole-swingup"]
+    assert (record["planned_steps"], record["trained_steps"]) == (body.steps, body.steps) and record["finished"]
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text().replace("\\\n  ", "")
+    assert body.retrain in readme
 
 
 @pytest.fixture(scope="module")

@@ -81,13 +81,6 @@ BODIES: dict[str, PixelBody] = {b.task: b for b in (
 )}
 
 
-def domain_task(task: str) -> str:
-    """'cartpole-swingup' -> 'cartpole_swingup' (V-D4RL's folder name), via dm_control's own task list."""
-    from rlpd_cli.envs.dmc import parse_dmc_name
-
-    return "_".join(parse_dmc_name(task))
-
-
 @dataclass(frozen=True)
 class PixelDataset:
     """`level` of the dm_control `env` task from pixels, rolled out from the behaviour policies."""
@@ -127,6 +120,8 @@ class PixelDataset:
         return len(episode_files(path)) == self.episodes
 
     def write(self, dataset_id: str | None = None, progress: Callable[[int, int], None] | None = None) -> str:
+        if dataset_id not in (None, self.dataset_id):  # the folder is the id: write_pixels(folder=...) for others
+            raise ValueError(f"{self.name} is written as {self.dataset_id}, not {dataset_id}")
         write_pixels(self, progress)
         return self.dataset_id
 
