@@ -398,11 +398,16 @@ def data_generate(
     """Build an embedded dataset (written with minari's own API). No download.
 
     PointMaze: a scripted expert. `<body>-<level>-gen`: D4RL-style rollouts of the shipped SAC behaviour
-    policies. With --policies: the same generator on your own env's policies, as rlpd/NAME/LEVEL-v0.
+    policies. `dmc-cartpole-swingup-<level>-gen`: V-D4RL-format 64px npz episodes of the shipped state SAC
+    policies, rendered every step. With --policies: the same generator on your own env's policies, as
+    rlpd/NAME/LEVEL-v0.
     """
+    import time
+
     from rlpd_cli.data.store import generate_dataset
     from rlpd_cli.runner import progress_callback
 
+    started = time.perf_counter()
     with progress_callback(console, f"generating {name}") as cb:
         if policies is not None:
             from rlpd_cli.data.behaviour import generate_from_policies
@@ -411,15 +416,20 @@ def data_generate(
         else:
             dataset_id = generate_dataset(name, progress=cb, force=force)
     from rlpd_cli.data.behaviour import dataset_summary
+    from rlpd_cli.data.pixel_behaviour import pixel_summary
+    from rlpd_cli.data.vd4rl import is_generated_vd4rl_ref
 
-    console.print(f"[green]generated[/] {dataset_id}  {dataset_summary(dataset_id)}")
+    summary = pixel_summary(dataset_id) if is_generated_vd4rl_ref(dataset_id) else dataset_summary(dataset_id)
+    console.print(f"[green]generated[/] {dataset_id}  {summary}  ({time.perf_counter() - started:.0f} s)",
+                  highlight=False)
 
 
 @data_app.command("train-behaviour")
 def data_train_behaviour(
     body: Annotated[str, typer.Argument(help="hopper | halfcheetah | walker2d, or a name for your own env "
                                              "(with --env).")],
-    env: Annotated[str | None, typer.Option("--env", help="Gymnasium env id for your own body.")] = None,
+    env: Annotated[str | None, typer.Option("--env", help=(
+        "Gymnasium env id for your own body, or dmc:DOMAIN-TASK (dm_control proprio, action repeat 2)."))] = None,
     steps: Annotated[int | None, typer.Option("--steps", min=1, help="Env steps of SAC (default 200000).")] = None,
     work_dir: Annotated[Path | None, typer.Option("--work-dir", help=(
         "Training state (resumable): default ~/.rlpd/behaviour/BODY.") )] = None,
