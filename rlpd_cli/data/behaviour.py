@@ -57,9 +57,10 @@ from rlpd_cli.errors import DatasetError
 SHIPPED_POLICY_DIR = Path(__file__).with_name("policies")
 
 
-def policy_dir() -> Path:
+def policy_dir(shipped: Path = SHIPPED_POLICY_DIR) -> Path:
+    """$RLPD_BEHAVIOUR_POLICIES if set, else `shipped` (the locomotion policies; pixel_behaviour.py passes its own)."""
     env = os.environ.get("RLPD_BEHAVIOUR_POLICIES")
-    return Path(env).expanduser() if env else SHIPPED_POLICY_DIR
+    return Path(env).expanduser() if env else shipped
 LEVELS = ("random", "medium", "medium-replay", "expert", "medium-expert")
 HORIZON = 1000  # gymnasium's time limit for these bodies (and D4RL's)
 

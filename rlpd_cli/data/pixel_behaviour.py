@@ -48,8 +48,9 @@ SHIPPED_POLICY_DIR = Path(__file__).with_name("dmc_policies")
 def pixel_policy_dir() -> Path:
     """The shipped policies; $RLPD_BEHAVIOUR_POLICIES (behaviour.py) replaces them, as it replaces the
     locomotion ones: a `--policies` dir of your own `rlpd data train-behaviour cartpole-swingup ...`."""
-    env = os.environ.get("RLPD_BEHAVIOUR_POLICIES")
-    return Path(env).expanduser() if env else SHIPPED_POLICY_DIR
+    from rlpd_cli.data.behaviour import policy_dir
+
+    return policy_dir(SHIPPED_POLICY_DIR)
 
 
 LEVELS = ("random", "medium", "expert")

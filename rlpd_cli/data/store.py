@@ -174,8 +174,9 @@ def _size_mb(path: Path) -> float:
 
 
 def _episodes(ref: str, path: Path) -> int | None:
-    if path.is_dir() and episode_files(path):
-        return len(episode_files(path))  # V-D4RL: one episode per file
+    npz = episode_files(path)  # [] unless a folder of V-D4RL npz episodes, one episode per file
+    if npz:
+        return len(npz)
     meta = read_metadata(ref) if path.is_dir() else None
     if meta is not None:
         return meta.get("total_episodes")

@@ -87,8 +87,9 @@ class DMCEnv(gym.Env):
         spec = self._env.action_spec()
         self._low, self._high = spec.minimum.astype(np.float64), spec.maximum.astype(np.float64)
         self.action_space = gym.spaces.Box(-1.0, 1.0, spec.shape, np.float32)
+        # what every frame we render uses (DMCEnv(pixels=True) and RecordingDMCEnv alike; see the module doc)
+        self._env.physics.model.vis.quality.shadowsize = SHADOW_SIZE
         if self.pixels:
-            self._env.physics.model.vis.quality.shadowsize = SHADOW_SIZE
             shape = (self.image_size, self.image_size, 3 * self.frame_stack)
             self.observation_space = gym.spaces.Box(0, 255, shape, np.uint8)
             self._frames: list[np.ndarray] = []
@@ -149,7 +150,6 @@ class RecordingDMCEnv(DMCEnv):
     def __init__(self, name: str, on_episode: Callable[[int | None, dict[str, np.ndarray]], None],
                  image_size: int = IMAGE_SIZE, action_repeat: int = ACTION_REPEAT, camera: int | None = None):
         super().__init__(name, pixels=False, image_size=image_size, action_repeat=action_repeat, camera=camera)
-        self._env.physics.model.vis.quality.shadowsize = SHADOW_SIZE  # as in DMCEnv(pixels=True)
         self.on_episode = on_episode
         self._seed: int | None = None
         self._rows: dict[str, list] = {}
