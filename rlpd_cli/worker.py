@@ -50,6 +50,11 @@ def run_worker(run_path: Path) -> int:
         print(f"{run_path} is being run by another process; not starting it twice", file=sys.stderr)
         return EXIT_BUSY
     with lock:
+        # Two launchers on one results root plan the same runs; the one that gets here second must not run
+        # again (and overwrite) what the other finished after this launcher planned it.
+        if run_dir.is_done():
+            print(f"{run_path} was finished by another process; not running it again", file=sys.stderr)
+            return EXIT_DONE
         return _run_locked(run_dir, run_path)
 
 

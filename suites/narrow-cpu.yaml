@@ -22,7 +22,7 @@ agent:
   ensemble_size: 10
   utd: 10
   init_temperature: 0.1
-tasks: [hopper-expert-narrow-gen]
+tasks: [halfcheetah-expert-narrow-gen, hopper-expert-narrow-gen]
 variants:
   rlpd: {}
   rlpd-no-ln: {critic_layer_norm: false}

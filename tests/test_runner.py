@@ -93,6 +93,14 @@ def test_two_runs_through_real_workers_then_rerun_skips(tmp_path, minari_store):
     assert "2 finished run(s) skipped" in again.output
     assert {rd.path: (rd.path / "eval.csv").stat().st_mtime for rd in find_run_dirs(out)} == mtimes
 
+    # A second launcher that planned these runs before the first finished them starts their workers late:
+    # a worker must leave a finished run alone (it once reran and overwrote it).
+    stale = subprocess.run([sys.executable, "-m", "rlpd_cli.worker", str(runs[0].path)], capture_output=True,
+                           text=True, timeout=120)
+    assert stale.returncode == 0 and "finished by another process" in stale.stderr, stale.stderr
+    assert (runs[0].path / "eval.csv").stat().st_mtime == mtimes[runs[0].path]
+    assert runs[0].read_status()["state"] == "done"
+
     changed = CliRunner().invoke(app, ["run", str(suite), "--out", str(out), "--variants", "rlpd",
                                        "--set", "agent.utd=1"])
     assert changed.exit_code == 0, changed.output
