@@ -185,6 +185,10 @@ def _execute(suite, runs, out: Path, **kw) -> None:
         raise typer.Exit(130)
     _print_verdict(runs)
     console.print(f"Results: [bold]{out / suite.name}[/]   Report: [bold]{report_cmd}[/]")
+    elsewhere = result.count(runner.ELSEWHERE)
+    if elsewhere:
+        console.print(f"{elsewhere} run(s) were taken over by another rlpd command on this results root and "
+                      f"finish there: [bold]rlpd status {shlex.quote(str(out))}[/]")
     if not result.ok:
         failed = [r for s in ("failed", "diverged") for r in result.by_state.get(s, [])]
         for run in failed[:10]:

@@ -14,7 +14,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from rlpd_cli.errors import SuiteError
-from rlpd_cli.launch import LaunchResult, launch, local_backend, ray_backend, slurm_backend
+from rlpd_cli.launch import ELSEWHERE, LaunchResult, launch, local_backend, ray_backend, slurm_backend
 from rlpd_cli.plan import PlannedRun, Variant, plan_suite
 from rlpd_cli.specs import Suite, load_suite
 
@@ -174,7 +174,7 @@ def summary_table(result: LaunchResult) -> Table:
     table = Table(title="Summary")
     table.add_column("state")
     table.add_column("runs", justify="right")
-    for state in ("done", "failed", "diverged", "interrupted", "queued", "running"):
+    for state in ("done", "failed", "diverged", "interrupted", "queued", "running", ELSEWHERE):
         if result.count(state):
             table.add_row(state, str(result.count(state)))
     if result.skipped:

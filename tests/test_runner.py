@@ -123,6 +123,26 @@ def test_workers_get_runs_seed_major(tmp_path, minari_store):
     assert handed == [("rlpd", 0), ("online", 0), ("rlpd", 1), ("online", 1)]
 
 
+def test_a_run_another_launcher_takes_over_is_left_to_it_without_an_error(tmp_path, minari_store):
+    """Two `rlpd run` on one results root: a run this launcher planned, then found locked by the other's
+    worker, is reported as running elsewhere; the launch is still ok (it used to exit 1, "0 runs failed")."""
+    from rlpd_cli.launch import ELSEWHERE, launch, local_backend
+
+    suite = runner.load(tiny_suite(tmp_path, steps=200, seeds=2), [])
+    runs = runner.plan(suite, tmp_path / "out")
+    held = []
+
+    def backend(todo, view):  # the other launcher's worker takes seed 0 between planning and starting
+        held.append(todo[0].run_dir.acquire())
+        return local_backend(1)(todo, view)
+
+    result = launch(runs, backend, console=Console(file=io.StringIO()))
+    assert result.ok and [r.spec.seed for r in result.by_state[ELSEWHERE]] == [0]
+    assert [r.spec.seed for r in result.by_state["done"]] == [1]
+    assert runs[0].run_dir.state == "queued" and not (runs[0].run_dir.path / "eval.csv").exists()
+    held[0].close()
+
+
 def test_later_runs_of_a_config_load_its_programs_from_the_compile_cache(tmp_path, minari_store, monkeypatch):
     cache = tmp_path / "xla"
     monkeypatch.setenv("RLPD_COMPILE_CACHE", str(cache))

@@ -24,6 +24,10 @@ from rlpd_cli.worker import EXIT_BUSY
 LOG_TAIL_LINES = 20
 
 
+# A run this launcher planned but found being run by another launcher (two `rlpd run` on one results root).
+ELSEWHERE = "running elsewhere"
+
+
 @dataclass
 class LaunchResult:
     skipped: list[PlannedRun] = field(default_factory=list)
@@ -35,7 +39,7 @@ class LaunchResult:
 
     @property
     def ok(self) -> bool:
-        return not self.interrupted and all(s == "done" for s in self.by_state if self.by_state[s])
+        return not self.interrupted and all(s in ("done", ELSEWHERE) for s in self.by_state if self.by_state[s])
 
 
 def prepare(runs: list[PlannedRun], force: bool) -> tuple[list[PlannedRun], list[PlannedRun]]:
@@ -99,7 +103,10 @@ def launch(runs: list[PlannedRun], backend: Backend, *, force: bool = False,
             completed = backend(start_order(todo), view)
         result.interrupted = not completed
     for run in todo:
-        result.by_state.setdefault(run.run_dir.state, []).append(run)
+        state = run.run_dir.state
+        if state in ("queued", "running") and run.run_dir.is_locked():
+            state = ELSEWHERE  # another launcher on this results root took it over; it finishes it there
+        result.by_state.setdefault(state, []).append(run)
     return result
 
 
