@@ -145,7 +145,7 @@ def main() -> None:
         return np.mean(rets), np.std(rets), np.mean(lens)
 
     n = args.steps
-    O, A = np.zeros((n, obs_dim), np.float32), np.zeros((n, act_dim), np.float32)
+    obs_buf, A = np.zeros((n, obs_dim), np.float32), np.zeros((n, act_dim), np.float32)
     R, M, O2 = np.zeros(n, np.float32), np.zeros(n, np.float32), np.zeros((n, obs_dim), np.float32)
     rng = np.random.default_rng(args.seed)
     o, _ = env.reset(seed=args.seed)
@@ -157,14 +157,14 @@ def main() -> None:
             key, sk = jax.random.split(key)
             a = np.asarray(act(state[2], jnp.asarray(o), sk, False))
         o2, rew, term, trunc, _ = env.step(a)
-        O[t], A[t], R[t], M[t], O2[t] = o, a, rew, 0.0 if term else 1.0, o2
+        obs_buf[t], A[t], R[t], M[t], O2[t] = o, a, rew, 0.0 if term else 1.0, o2
         o = o2
         if term or trunc:
             o, _ = env.reset()
         if t >= 5000:
             idx = rng.integers(0, t + 1, 256)
             key, sk = jax.random.split(key)
-            state = update(state, (O[idx], A[idx], R[idx], M[idx], O2[idx]), sk)
+            state = update(state, (obs_buf[idx], A[idx], R[idx], M[idx], O2[idx]), sk)
         if (t + 1) % args.eval_every == 0:
             s_mean, s_std, s_len = evaluate(state[2], t + 1, False)
             d_mean, d_std, d_len = evaluate(state[2], t + 1, True)
