@@ -1,19 +1,17 @@
-# Narrow demonstrations (the paper's Fig. 7 setting, CPU-sized): 15 stochastic episodes of our Hopper SAC
-# expert (`hopper-expert-narrow-gen`, 10.5k transitions on one state manifold) and RLPD at a high UTD. With
-# data this narrow, critics trained half on it extrapolate to the actions the data never shows; LayerNorm
-# bounds that extrapolation. Hopper ends an episode when it falls, so an over-optimistic critic is punished
-# at once: where LayerNorm matters, it should show in the score and not only in q_max (train.csv).
-# Variants: RLPD; RLPD without LayerNorm; the same agent with no offline data (sampling ratio 0).
-# Measured (docs/results.md, section 6d; 2-core Xeon, one core per run, other core busy): 362 s per rlpd run,
-# 191 s without LayerNorm, ~0.7 GB peak; rlpd + rlpd-no-ln x 5 seeds took 47 min on one core. Result: q_max
-# 20 % lower with LayerNorm, no score difference - our Hopper expert only balances (~1.1 reward per step),
-# which is worth less under gamma = 0.99 than the lunge the agent finds alone, so this data does not test
-# the paper's claim. The same comparison on HalfCheetah's expert (clearly better under gamma): change the
-# task to halfcheetah-expert-narrow-gen (15 episodes, 15k transitions).
+# Narrow demonstrations (the paper's Fig. 7 setting, CPU-sized): 15 stochastic episodes of our SAC expert
+# (`halfcheetah-expert-narrow-gen`, 15k transitions; `hopper-expert-narrow-gen`, 10.5k) and RLPD at a high UTD.
+# With data this narrow, critics trained half on it extrapolate to actions the data never shows; LayerNorm
+# bounds that. Variants: RLPD; RLPD without LayerNorm; the same agent with no offline data (sampling ratio 0).
+# Measured (docs/results.md, section 6d; 2-core Xeon, one run per core): HalfCheetah, 10 seeds: LayerNorm
+# IQM 66.6 [55.4, 76.7] vs 49.3 [32.8, 64.3] without it (no-LN learns faster at first, then stalls and 3 of 10
+# seeds fall back; q_max is not higher without LayerNorm); Hopper, 5 seeds: no score difference (36.4 vs 36.1),
+# because that expert only balances, worth less under gamma = 0.99 than the lunge the agent finds alone.
+# Cost per run: 328 s (HalfCheetah) / 362 s (Hopper) with LayerNorm, 191-193 s without; 0.4-0.7 GB.
+#   rlpd run suites/narrow-cpu.yaml --variants rlpd,rlpd-no-ln --tasks halfcheetah-expert-narrow-gen --seeds 10
 # Sharper, slower: --set agent.utd=20. The sampling-ratio sweep on the same data:
 #   rlpd ablate --suite suites/narrow-cpu.yaml --factor sampling --levels 0.25,0.5,0.75
 name: narrow-cpu
-description: 15 expert Hopper episodes, high UTD - RLPD with / without LayerNorm vs no data (paper Fig. 7, CPU-sized)
+description: 15 expert episodes (HalfCheetah, Hopper), high UTD - RLPD with / without LayerNorm vs no data (paper Fig. 7, CPU-sized)
 seeds: 5
 budget: {steps: 8000, start_training: 1000, eval_every: 1000, eval_episodes: 5, log_every: 500, checkpoint_every: 4000}
 agent:

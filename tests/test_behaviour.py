@@ -4,6 +4,7 @@ every level written as a real Minari dataset, the shipped policies, the generate
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -256,16 +257,22 @@ def test_without_behaviour_policies_there_are_no_generated_tasks(tmp_path, monke
 
 @pytest.mark.parametrize("suite", ["locomotion-cpu.yaml", "narrow-cpu.yaml"])
 def test_cpu_suites_validate_with_the_shipped_policies(suite):
-    """Their -gen tasks (HalfCheetah medium-replay, Hopper expert-narrow) come from the policies in the package."""
+    """Their -gen tasks (HalfCheetah medium-replay and expert-narrow, Hopper expert-narrow) come from the policies
+    in the package."""
     assert {"hopper", "halfcheetah"} <= set(SHIPPED)
     result = rlpd("validate", str(SUITES / suite))
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-def test_narrow_suite_validates_with_your_own_hopper_policies(tiny_policies, monkeypatch):
-    """RLPD_BEHAVIOUR_POLICIES replaces the shipped policies: the narrow task then reads yours."""
+def test_narrow_suite_validates_with_your_own_hopper_policies(tiny_policies, monkeypatch, tmp_path):
+    """RLPD_BEHAVIOUR_POLICIES replaces the shipped policies: the narrow Hopper task then reads yours (here
+    next to a copy of the shipped HalfCheetah ones, which the suite's other task needs)."""
     _, policies, *_ = tiny_policies
-    monkeypatch.setenv("RLPD_BEHAVIOUR_POLICIES", str(policies))
+    mine = tmp_path / "policies"
+    shutil.copytree(policies, mine)
+    for f in behaviour.SHIPPED_POLICY_DIR.glob("halfcheetah*"):
+        shutil.copy(f, mine / f.name)
+    monkeypatch.setenv("RLPD_BEHAVIOUR_POLICIES", str(mine))
     result = rlpd("validate", str(SUITES / "narrow-cpu.yaml"))
     assert result.returncode == 0, result.stdout + result.stderr
 

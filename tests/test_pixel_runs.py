@@ -38,27 +38,31 @@ def task_entry(dataset: Path) -> TaskEntry:
                      dataset=str(dataset))
 
 
-def test_pixel_suite_runs_end_to_end_through_the_cli(tmp_path, store):
-    """rlpd run on a pixel suite: RLPD (symmetric sampling at offline_ratio 0.25), Online and BC finish."""
-    dataset = pixel_dataset(tmp_path)
+def pixel_suite(tmp_path: Path, budget: str, variants: str) -> Path:
+    """A suite file on the tiny pixel task over `pixel_dataset` (budget: a YAML flow map; variants: lines)."""
     agent = ", ".join(f"{k}: {v}" for k, v in TINY_PIXEL_AGENT.items())
     suite = tmp_path / "px.yaml"
     suite.write_text(f"""\
 name: px
 seeds: 1
-budget: {{steps: 40, start_training: 20, eval_every: 40, eval_episodes: 1, log_every: 10, checkpoint_every: 20}}
+budget: {budget}
 agent: {{{agent}}}
 tasks:
   - name: cart-px
     env: dmc:cartpole-swingup
     pixels: true
     env_kwargs: {{image_size: {SIZE}, action_repeat: 8}}
-    dataset: {dataset}
+    dataset: {pixel_dataset(tmp_path)}
 variants:
-  rlpd: {{offline_ratio: 0.25}}
-  online: {{offline_ratio: 0}}
-  bc: {{algo: bc}}
-""")
+{variants}""")
+    return suite
+
+
+def test_pixel_suite_runs_end_to_end_through_the_cli(tmp_path, store):
+    """rlpd run on a pixel suite: RLPD (symmetric sampling at offline_ratio 0.25), Online and BC finish."""
+    suite = pixel_suite(tmp_path, "{steps: 40, start_training: 20, eval_every: 40, eval_episodes: 1, log_every: 10, "
+                        "checkpoint_every: 20}",
+                        "  rlpd: {offline_ratio: 0.25}\n  online: {offline_ratio: 0}\n  bc: {algo: bc}\n")
     out = tmp_path / "out"
     result = subprocess.run([sys.executable, "-m", "rlpd_cli", "run", str(suite), "--out", str(out)],
                             capture_output=True, text=True, timeout=600, env=dict(os.environ))
@@ -80,6 +84,32 @@ variants:
     # symmetric sampling: 2 of the 8 rows offline (the half statistics exist only when both halves do)
     assert pd.read_csv(runs["rlpd"].path / "train.csv")["q_mean_offline"].notna().all()
     assert pd.read_csv(runs["online"].path / "train.csv")["q_mean_offline"].isna().all()
+
+
+def test_ablate_factors_work_on_a_pixel_suite(tmp_path, store):
+    """The paper's pixel ablations (layernorm, cdq, ensemble 2 vs 10, utd 1 vs 10) become valid pixel
+    variants of the suite's agent; one level runs to the end through the CLI."""
+    suite = pixel_suite(tmp_path, "{steps: 30, start_training: 20, eval_every: 30, eval_episodes: 1, log_every: 10, "
+                        "checkpoint_every: 20}", "  rlpd: {}\n")
+    out = tmp_path / "out"
+
+    def ablate(*args):
+        return subprocess.run([sys.executable, "-m", "rlpd_cli", "ablate", "--suite", str(suite), "--out",
+                               str(out), *args], capture_output=True, text=True, timeout=600, env=dict(os.environ))
+
+    for factor, levels in [("layernorm", "on,off"), ("cdq", "on,off"), ("ensemble", "2,10"), ("utd", "1,10")]:
+        planned = ablate("--factor", factor, "--levels", levels, "--dry-run")
+        assert planned.returncode == 0, planned.stdout + planned.stderr
+        for level in levels.split(","):
+            assert f"{factor}={level}" in planned.stdout, (factor, level, planned.stdout)
+    assert not out.exists()
+    result = ablate("--factor", "ensemble", "--levels", "10")
+    assert result.returncode == 0, result.stdout + result.stderr
+    (rd,) = find_run_dirs(out)
+    spec = rd.read_spec()
+    assert rd.read_status()["state"] == "done" and spec.variant == "ensemble=10"
+    assert spec.agent.encoder == "d4pg" and spec.agent.ensemble_size == 10
+    assert list(pd.read_csv(rd.path / "eval.csv")["step"]) == [0, 30]
 
 
 @pytest.mark.parametrize("variant", [{"offline_ratio": 0.5}, {"algo": "bc"}], ids=["rlpd", "bc"])
