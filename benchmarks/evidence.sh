@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Reproduces the evidence in docs/results.md with the project's own commands (~5 h on 2 CPU cores: 10 x 3 quickstart seeds,
-# the batch-256 baseline, 4 x 5 hypothesis seeds at 8k steps, 3 x 5 prior-SoTA seeds).
+# Reproduces the evidence in docs/results.md with the project's own commands (~5 h on 2 CPU cores for sections 1-5: 10 x 3 quickstart seeds,
+# the batch-256 baseline, 4 x 5 hypothesis seeds at 8k steps, 3 x 5 prior-SoTA seeds; section 6 adds ~7.5 core-hours, ~3.7 h on 2 cores).
 # Each experiment gets its own results root so that each report holds exactly one comparison.
 set -euo pipefail
 OUT=${OUT:-results/evidence}
@@ -25,15 +25,22 @@ rlpd run suites/prior-sota.yaml --out "$OUT/prior-sota"
 python benchmarks/collapse_stats.py "$OUT/prior-sota"
 
 # 6. Real MuJoCo bodies on D4RL-style data made here (issue 13; docs/results.md section 6).
+python benchmarks/reference_sac.py --env Hopper-v5 --steps 60000 --seed 0   # 6b: an independent SAC, 21 min
 rlpd run suites/locomotion-cpu.yaml --out "$OUT/locomotion"          # 25 runs, 84 core-minutes
-rlpd run suites/narrow-cpu.yaml --variants rlpd,rlpd-no-ln --out "$OUT/narrow"   # 10 runs, 47 core-minutes
-# The workflow ablations and the UTD sweep, one level each against the suite's RLPD (3 seeds; same root as the
-# suite, so that one report holds them all; --levels picks only the level that differs from the base agent).
-for f in "cdq off" "entropy off" "utd 1,5" "depth 3"; do
+rlpd run suites/narrow-cpu.yaml --variants rlpd,rlpd-no-ln --tasks halfcheetah-expert-narrow-gen --seeds 10 \
+  --out "$OUT/narrow"                                                # 20 runs, 87 core-minutes
+rlpd run suites/narrow-cpu.yaml --variants rlpd,rlpd-no-ln --tasks hopper-expert-narrow-gen --out "$OUT/narrow"
+# The workflow ablations and UTD 20, one level each against the suite's RLPD (5 seeds; same root as the suite,
+# so that one report holds them all; --levels picks only the level that differs from the base agent).
+for f in "cdq off" "entropy off" "depth 3" "utd 20"; do
   set -- $f
-  rlpd ablate --suite suites/locomotion-cpu.yaml --factor "$1" --levels "$2" --seeds 3 --out "$OUT/locomotion"
+  rlpd ablate --suite suites/locomotion-cpu.yaml --factor "$1" --levels "$2" --seeds 5 --out "$OUT/locomotion"
 done
+# UTD 1 and 5 run longer, to compare UTDs at equal wall time as well as at equal env steps (6e).
+rlpd ablate --suite suites/locomotion-cpu.yaml --factor utd --levels 1 --set budget.steps=40000 --out "$OUT/utd-wall"
+rlpd ablate --suite suites/locomotion-cpu.yaml --factor utd --levels 5 --set budget.steps=20000 --out "$OUT/utd-wall"
+python benchmarks/utd_budget.py "$OUT/locomotion" "$OUT/utd-wall"
 
-for d in main main-b256 collapse layernorm sampling prior-sota locomotion narrow; do
+for d in main main-b256 collapse layernorm sampling prior-sota locomotion narrow utd-wall; do
   rlpd report "$OUT/$d" --out "$OUT/$d/report"
 done
