@@ -3,8 +3,8 @@
 Reads the runs that these commands write (HalfCheetah medium-replay, 5 seeds):
 
     rlpd run suites/locomotion-cpu.yaml --variants rlpd --out OUT/locomotion               # UTD 10, 10k steps
-    rlpd ablate --suite suites/locomotion-cpu.yaml --factor cdq --factor entropy --levels cdq=off \\
-        --levels entropy=off --out OUT/locomotion                                          # UTD 10 timings
+    rlpd ablate --suite suites/locomotion-cpu.yaml --factor cdq --levels off --out OUT/locomotion      # UTD 10
+    rlpd ablate --suite suites/locomotion-cpu.yaml --factor entropy --levels off --out OUT/locomotion  # timings
     rlpd ablate --suite suites/locomotion-cpu.yaml --factor utd --levels 20 --out OUT/locomotion
     rlpd ablate --suite suites/locomotion-cpu.yaml --factor utd --levels 1 --set budget.steps=40000 --out OUT/utd-wall
     rlpd ablate --suite suites/locomotion-cpu.yaml --factor utd --levels 5 --set budget.steps=20000 --out OUT/utd-wall
@@ -51,8 +51,8 @@ def main() -> None:
     runs = {1: curves(args.wall, "utd=1"), 5: curves(args.wall, "utd=5"), 10: curves(args.locomotion, "rlpd"),
             20: curves(args.locomotion, "utd=20")}
     timing10 = [d for v in ("cdq=off", "entropy=off") for d in curves(args.locomotion, v)]
-    cost = {u: np.mean([d.wall_time_s.iloc[-1] / d.step.iloc[-1] * 1e4 for d in rs]) for u, rs in runs.items()}
-    cost[10] = np.mean([d.wall_time_s.iloc[-1] / d.step.iloc[-1] * 1e4 for d in timing10])
+    timing = {**runs, 10: timing10}  # UTD 10's cost from the runs with its network under one job per core
+    cost = {u: np.mean([d.wall_time_s.iloc[-1] / d.step.iloc[-1] * 1e4 for d in timing[u]]) for u in runs}
     cap = {u: min(d.step.iloc[-1] for d in rs) for u, rs in runs.items()}
 
     print("## Equal env steps (10k): final normalized score, IQM [95 % CI] over seeds")

@@ -89,9 +89,6 @@ def test_a_run_with_other_settings_in_the_same_dir_is_refused(tiny_policies):
 
 
 def test_a_run_started_before_new_agent_fields_existed_still_resumes(tiny_policies, tmp_path):
-    import json
-    import shutil
-
     from rlpd_cli.errors import DatasetError
 
     work = tmp_path / "hopper"
