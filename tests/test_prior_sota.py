@@ -105,6 +105,30 @@ def test_bc_likelihood_stays_finite_for_actions_on_the_bounds():
     assert np.isfinite(float(metrics["actor_loss"]))
 
 
+def test_bc_fits_noisy_actions_that_often_sit_on_the_bounds():
+    # the locomotion behaviour policies' actions: a smooth function of s plus noise, clipped to the box, with
+    # a third of them on a bound. The old tanh-squashed likelihood fitted atanh(a) and left the deterministic
+    # action far from the data (docs/results.md §6c); cloning must recover E[a|s] about as well as regression.
+    rng = np.random.default_rng(0)
+    w = rng.normal(size=(OBS, ACT))
+    config = resolve_agent([{"hidden_dim": 32, "batch_size": 64, "actor_lr": 3e-3}], {"algo": "bc"})
+    u = config.utd
+    agent = bc.create_agent(config, OBS, ACT, seed=0)
+
+    def sample(n):
+        obs = rng.normal(size=(n, OBS)).astype(np.float32)
+        return obs, np.clip(np.tanh(obs @ w) * 1.6 + 0.3 * rng.normal(size=(n, ACT)), -1, 1).astype(np.float32)
+
+    assert 0.2 < np.mean(np.abs(sample(10_000)[1]) == 1.0) < 0.5
+    for _ in range(600 // u):
+        obs, act = sample(u * 64)
+        agent, _ = bc.update(agent, {"observations": obs.reshape(u, 64, OBS), "actions": act.reshape(u, 64, ACT)})
+    obs, act = sample(2_000)
+    fit = np.mean((bc.eval_actions(agent, obs) - act) ** 2)
+    best = np.mean((np.clip(np.tanh(obs @ w) * 1.6, -1, 1) - act) ** 2)  # about the noise alone
+    assert fit < 1.5 * best, (fit, best)
+
+
 
 # --------------------------------------------------------------------------------------------------------
 # The run loop: pre-training at negative steps, resume in either phase (real env, real generated dataset)

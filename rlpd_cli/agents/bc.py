@@ -1,6 +1,14 @@
-"""Behaviour cloning: RLPD's tanh-Gaussian actor trained by maximum likelihood on the offline data.
+"""Behaviour cloning: a Gaussian policy trained by maximum likelihood on the offline data.
 
-    max_φ E_{(s, a) ~ D}[log π_φ(clip(a, ±(1 − 1e-6)) | encode(s))]
+    max_φ E_{(s, a) ~ D}[log N(a; tanh(μ_φ(encode(s))), σ_φ²)]
+
+The policy is IQL's (networks.GaussianPolicy): tanh on the mean, a state-independent log σ clipped to
+[−5, 2]; BC is IQL's actor loss with every advantage weight 1. Not RLPD's tanh-squashed sample, which an
+earlier BC used: its likelihood needs atanh(a) and the Jacobian −log(1 − a²), and with log σ free down to −20
+a few boundary or poorly fitted actions dominated the loss (10⁴–10⁷) while the deterministic action never
+fitted the data (MSE 1.4–1.7; the policy scored ≈ 0 on halfcheetah-medium-gen, docs/results.md §6c). Here
+the log-likelihood is a squared error in action space scaled by a bounded σ, finite at |a| = 1, and the
+deterministic action tanh(μ) is its regression fit.
 
 No critic and no env interaction except evaluation: train.py gives it batches of the offline data only and
 budget.steps counts its gradient steps. The observation goes through `encode` before the policy MLP: the
@@ -24,7 +32,7 @@ import optax
 from flax import struct
 
 from rlpd_cli.agents import encoders
-from rlpd_cli.agents.networks import TanhNormalPolicy, sample_tanh_normal, tanh_normal_log_prob
+from rlpd_cli.agents.networks import GaussianPolicy, gaussian_log_prob
 from rlpd_cli.agents.sac import Batch, Params, TrainState, _as_batch, obs_shape
 from rlpd_cli.specs import AgentConfig
 
@@ -39,7 +47,7 @@ class BCAgent(struct.PyTreeNode):
 
 
 class BCPolicy(nn.Module):
-    """encode(s) → TanhNormalPolicy; `encoder` None means the observation is already a feature vector."""
+    """encode(s) → GaussianPolicy; `encoder` None means the observation is already a feature vector."""
 
     act_dim: int
     hidden_dims: tuple[int, ...]
@@ -48,7 +56,7 @@ class BCPolicy(nn.Module):
     @nn.compact
     def __call__(self, observations: jax.Array) -> tuple[jax.Array, jax.Array]:
         features = observations if self.encoder is None else self.encoder(observations)
-        return TanhNormalPolicy(self.act_dim, self.hidden_dims, name="policy")(features)
+        return GaussianPolicy(self.act_dim, self.hidden_dims, name="policy")(features)
 
 
 class PixelEncoder(nn.Module):
@@ -102,8 +110,8 @@ def create_agent(config: AgentConfig, obs_dim: int | tuple[int, ...], act_dim: i
 def bc_step(nets: Nets, actor: TrainState, batch: Batch) -> tuple[TrainState, dict[str, jax.Array]]:
     def loss_fn(params: Params) -> tuple[jax.Array, tuple[jax.Array, jax.Array]]:
         mean, log_std = nets.actor.apply({"params": params}, batch["observations"])
-        log_probs = tanh_normal_log_prob(batch["actions"], mean, log_std)
-        mse = jnp.mean((jnp.tanh(mean) - batch["actions"]) ** 2)
+        log_probs = gaussian_log_prob(batch["actions"], mean, log_std)
+        mse = jnp.mean((mean - batch["actions"]) ** 2)
         return -log_probs.mean(), (mse, log_std.mean())
 
     (loss, (mse, log_std)), grads = jax.value_and_grad(loss_fn, has_aux=True)(actor.params)
@@ -142,13 +150,14 @@ def _sample(config: AgentConfig, act_dim: int, actor_params: Params, rng: jax.Ar
             observations: jax.Array) -> tuple[jax.Array, jax.Array]:
     rng, key = jax.random.split(rng)
     mean, log_std = networks(config, act_dim).actor.apply({"params": actor_params}, observations)
-    return rng, sample_tanh_normal(key, mean, log_std)[0]
+    actions = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape, mean.dtype)
+    return rng, jnp.clip(actions, -1.0, 1.0)  # to the action box, as IQL acts
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
 def _mode(config: AgentConfig, act_dim: int, actor_params: Params, observations: jax.Array) -> jax.Array:
     mean, _ = networks(config, act_dim).actor.apply({"params": actor_params}, observations)
-    return jnp.tanh(mean)
+    return mean  # already tanh(μ)
 
 
 def sample_actions(agent: BCAgent, observations: np.ndarray) -> tuple[BCAgent, np.ndarray]:
