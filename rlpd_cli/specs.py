@@ -56,7 +56,7 @@ ALGO_PRESETS: dict[str, dict[str, Any]] = {
     # without LayerNorm, one update per step, offline data kept in the replay buffer (rlpd_cli/agents/iql.py).
     "iql_finetune": {"buffer": "initialize", "ensemble_size": 2, "num_min_qs": 2, "critic_layer_norm": False,
                      "utd": 1},
-    # Behaviour cloning: the tanh-Gaussian actor by maximum likelihood on the offline data (agents/bc.py).
+    # Behaviour cloning: IQL's Gaussian policy by maximum likelihood on the offline data (agents/bc.py).
     "bc": {"buffer": "initialize", "utd": 1},
 }
 
