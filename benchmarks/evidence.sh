@@ -27,6 +27,8 @@ python benchmarks/collapse_stats.py "$OUT/prior-sota"
 # 6. Real MuJoCo bodies on D4RL-style data made here (issue 13; docs/results.md section 6).
 python benchmarks/reference_sac.py --env Hopper-v5 --steps 60000 --seed 0   # 6b: an independent SAC, 21 min
 rlpd run suites/locomotion-cpu.yaml --out "$OUT/locomotion"          # 25 runs, 84 core-minutes
+rlpd run suites/locomotion-cpu.yaml --set "tasks=[halfcheetah-medium-gen]" --variants rlpd,iql,sacfd,bc --seeds 5 \
+  --out "$OUT/medium"                                                # 6c on medium data: 20 runs, 35 core-minutes
 rlpd run suites/narrow-cpu.yaml --variants rlpd,rlpd-no-ln --tasks halfcheetah-expert-narrow-gen --seeds 10 \
   --out "$OUT/narrow"                                                # 20 runs, 87 core-minutes
 rlpd run suites/narrow-cpu.yaml --variants rlpd,rlpd-no-ln --tasks hopper-expert-narrow-gen --out "$OUT/narrow"
@@ -41,6 +43,6 @@ rlpd ablate --suite suites/locomotion-cpu.yaml --factor utd --levels 1 --set bud
 rlpd ablate --suite suites/locomotion-cpu.yaml --factor utd --levels 5 --set budget.steps=20000 --out "$OUT/utd-wall"
 python benchmarks/utd_budget.py "$OUT/locomotion" "$OUT/utd-wall"
 
-for d in main main-b256 collapse layernorm sampling prior-sota locomotion narrow utd-wall; do
+for d in main main-b256 collapse layernorm sampling prior-sota locomotion medium narrow utd-wall; do
   rlpd report "$OUT/$d" --out "$OUT/$d/report"
 done
