@@ -70,3 +70,11 @@ def test_update_flops_agrees_with_xlas_own_count():
     assert proc.returncode == 0, proc.stderr[-2000:]
     for name, (ours, xla) in json.loads(proc.stdout.strip().splitlines()[-1]).items():
         assert 0.88 * xla <= ours <= xla, (name, ours, xla)
+
+
+def test_pixel_update_reference_times_both_updates_without_recompiling():
+    result = run_json("pixel_update_reference.py", "--batch-size", "4", "--rounds", "2")
+    for name in ("ours", "reference"):
+        assert result[f"{name}_s_median"] > 0 and result[f"{name}_compile_s"] > 0
+    assert result["reference_over_ours"] > 0
+    assert "ynn_fusion_type=individual_dot" in result["xla_flags"]  # the learner's own CPU flags, for both
