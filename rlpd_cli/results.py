@@ -173,6 +173,13 @@ class CsvLog:
             header = next(csv.reader(f), None)
         return header or self.columns
 
+    def has_step(self, step: int) -> bool:
+        """Whether a row at `step` is in the file (a resumed run's first evaluation may already be there)."""
+        if not self.path.exists():
+            return False
+        with self.path.open(newline="") as f:
+            return any(_int(r.get("step")) == step for r in csv.DictReader(f))
+
     def truncate_after(self, step: int) -> None:
         """On resume, drop rows logged after the checkpoint's step (they will be produced again)."""
         if not self.path.exists():

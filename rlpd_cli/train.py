@@ -128,7 +128,7 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
         """Gradient steps on the replay buffer while it holds the offline data only; logged at step − total."""
         nonlocal agent
         every = budget.pretrain_eval_every or budget.eval_every
-        if state.pretrain_step == 0:
+        if state.pretrain_step == 0 and not eval_log.has_step(-total):  # see the step-0 evaluation below
             evaluate(-total)
         last = 0.0
         try:
@@ -168,7 +168,9 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
                           started_at=time.time(), run_id=spec.run_id, device=str(jax.devices()[0]))
     if pre_total and state.pretrain_step < pre_total:
         pretrain(state, pre_total)
-    if state.step == 0:
+    # A stop requested during this first evaluation lands at the top of the loop, before step 1: the
+    # checkpoint then holds step 0 and its evaluation is already logged, so a resume must not log it again.
+    if state.step == 0 and not eval_log.has_step(0):
         evaluate(0)
 
     obs, _ = env.reset(seed=spec.seed + 1_000 * state.episodes)

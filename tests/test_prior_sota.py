@@ -178,6 +178,31 @@ def test_resume_in_the_online_phase_continues_the_step_count(tmp_path, minari_st
     assert run_dir.read_status()["step"] == 40 and not run_dir.checkpoint_dir.exists()
 
 
+@pytest.mark.parametrize("algo", ["bc", "iql_finetune"])
+def test_a_stop_during_the_first_evaluation_resumes_without_logging_it_twice(algo, tmp_path, minari_store):
+    # Ctrl-C only sets a flag, read at the top of the loop: a stop that lands during the first evaluation
+    # checkpoints at step 0 (or pre-training step 0) with that evaluation already in eval.csv. Seen live on a
+    # pixel BC run: two rows at step 0 after the resume.
+    from rlpd_cli import train
+
+    spec = loop_spec(algo)
+    run_dir = RunDir(tmp_path / "run")
+    run_dir.write_spec(spec)
+    train.request_stop()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            train.run(spec, run_dir)
+    finally:
+        train._stop_requested.clear()
+    first = -spec.budget.pretrain_steps if algo == "iql_finetune" else 0
+    assert list(pd.read_csv(run_dir.path / "eval.csv")["step"]) == [first]
+    assert (run_dir.checkpoint_dir / "loop.json").exists()
+    train.run(spec, run_dir)
+    ev, _ = read_logs(run_dir)
+    expected = [-60, -40, -20, 0, 20, 40] if algo == "iql_finetune" else [0, 20, 40]
+    assert list(ev["step"]) == expected
+
+
 def test_bc_reaches_the_behaviour_policy_score_on_a_generated_dataset(tmp_path, store):
     from rlpd_cli.data.store import generate_dataset
     from rlpd_cli.envs.registry import get_task
