@@ -172,7 +172,7 @@ def _execute(suite, runs, out: Path, **kw) -> None:
     from rlpd_cli import runner
 
     if kw.pop("dry_run"):
-        show(console, runner.plan_table(suite, runs, out))
+        show(console, runner.plan_table(suite, runs, out, force=kw["force"]))
         return
     command = "rlpd " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     result = runner.execute(suite, runs, out, console=console, **kw)

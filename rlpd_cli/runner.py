@@ -157,7 +157,8 @@ def default_workers(backend: str) -> int:
     return os.cpu_count() or 1
 
 
-def plan_table(suite: Suite, runs: list[PlannedRun], out: Path) -> Table:
+def plan_table(suite: Suite, runs: list[PlannedRun], out: Path, force: bool = False) -> Table:
+    """The dry run's plan; with `force`, finished runs show as rerun (their results would be deleted)."""
     table = Table(title=f"Suite {suite.name}: {len(runs)} planned run(s) (dry run: nothing written)",
                   caption=f"run dirs are relative to {Path(out) / suite.name}")
     for col in ("task", "variant", "seed", "steps", "run dir", "state"):
@@ -166,7 +167,8 @@ def plan_table(suite: Suite, runs: list[PlannedRun], out: Path) -> Table:
         state = run.state
         table.add_row(run.spec.task.name, run.spec.variant, str(run.spec.seed), f"{run.spec.budget.steps:,}",
                       str(run.run_dir.path.relative_to(Path(out) / suite.name)),
-                      "[green]done (skip)[/]" if state == "done" else state)
+                      state if state != "done" else
+                      "[yellow]done (rerun: --force)[/]" if force else "[green]done (skip)[/]")
     return table
 
 

@@ -92,6 +92,10 @@ def test_two_runs_through_real_workers_then_rerun_skips(tmp_path, minari_store):
     assert again.exit_code == 0, again.output
     assert "2 finished run(s) skipped" in again.output
     assert {rd.path: (rd.path / "eval.csv").stat().st_mtime for rd in find_run_dirs(out)} == mtimes
+    plan = CliRunner().invoke(app, ["run", str(suite), "--out", str(out), "--dry-run", "--force"],
+                              env={"COLUMNS": "250"})
+    assert plan.exit_code == 0 and plan.output.count("done (rerun: --force)") == 2, plan.output
+    assert "done (skip)" not in plan.output
 
     # A second launcher that planned these runs before the first finished them starts their workers late:
     # a worker must leave a finished run alone (it once reran and overwrote it).
