@@ -12,14 +12,12 @@
 # with a CPU-sized batch of 64 (32 online + 32 offline for rlpd; the paper's 128 + 128) and 3,000 env steps =
 # 6,000 frames (BC: 3,000 gradient steps); the paper's 10%DMC budget on walker is 55k steps.
 #
-# Cost, measured on the 2-core Intel Xeon box while two other training jobs ran (load 4-5; a 300-step timing
-# of each variant, `rlpd run` with 1 worker): rlpd and online 0.63 s per env step after start_training (one
-# update of batch 64 + one rendered step), BC 0.32 s per gradient step, an evaluation episode 14-19 s (500
-# rendered steps), peak RSS 1.3 GB per run. So per run: rlpd / online ~ 34 min, bc ~ 23 min (5-episode
-# evaluations at 0, 1k, 2k, 3k included); per task 3 seeds x 3 variants ~ 4.5 h of runs, ~ 2.3 h on 2 workers;
-# the whole suite (18 runs) ~ 4.5-5 h on 2 cores (assuming a worker pinned to one core of a quiet box runs as
-# fast as this timing did on 2 shared cores: not measured), the expert task alone (`--tasks
-# dmc-cartpole-swingup-expert-gen`) ~ 2.3 h. Generating the two datasets first adds ~ 15 min (once).
+# Cost, measured 2026-12-15 on the 2-core Intel Xeon box, one worker pinned per core (docs/results.md section 7):
+# rlpd / online ~870 s per run (3.2-4.0 env steps/s after start_training: one batch-64 update + one rendered
+# step; 5-episode evaluations at 0, 1k, 2k, 3k ~75-90 s each), bc ~580 s, peak RSS 1.2 GB per run; so ~1 h per
+# task on 2 workers, ~2 h for the suite. At this budget only BC learns (IQM 20 on the expert task); RLPD and
+# Online stay near the untrained agent's 7 (a 12k-step probe, 1 seed each: both ~20). The paper's pixel claim
+# needs a larger budget than a CPU gives in an afternoon: on a GPU, raise budget.steps (and agent.batch_size).
 name: pixels
 description: RLPD vs Online vs BC from 64x64 pixels on the embedded cartpole-swingup data (CPU-sized)
 seeds: 3
