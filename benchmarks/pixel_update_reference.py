@@ -99,9 +99,9 @@ tx = optax.adam(LR)
 
 
 def q_values(critic, obs, actions):
-    """(features, q[E, B]) of critic = {"trunk": ..., "heads": ...}."""
+    """q[E, B] of critic = {"trunk": ..., "heads": ...}."""
     z = trunk_net.apply({"params": critic["trunk"]}, obs)
-    return z, heads_net.apply({"params": critic["heads"]}, z, actions)
+    return heads_net.apply({"params": critic["heads"]}, z, actions)
 
 
 def init(key, batch):
@@ -124,11 +124,11 @@ def update(state, batch):
     # target: the actor on the online trunk's features of s', one random head of the target (Z = 1)
     z_next = jax.lax.stop_gradient(trunk_net.apply({"params": state["critic"]["trunk"]}, next_obs))
     next_a, _ = sample(k_pi1, *actor_net.apply({"params": state["actor"]}, z_next))
-    _, q_next = q_values(state["target"], next_obs, next_a)
+    q_next = q_values(state["target"], next_obs, next_a)
     y = batch["rewards"] + GAMMA * batch["masks"] * q_next[jax.random.randint(k_z, (), 0, E)]
 
     def critic_loss(params):
-        _, q = q_values(params, obs, batch["actions"])
+        q = q_values(params, obs, batch["actions"])
         return jnp.mean((q - y[None]) ** 2)
 
     c_loss, g = jax.value_and_grad(critic_loss)(state["critic"])

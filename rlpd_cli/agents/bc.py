@@ -32,7 +32,7 @@ import optax
 from flax import struct
 
 from rlpd_cli.agents import encoders
-from rlpd_cli.agents.networks import GaussianPolicy, gaussian_log_prob
+from rlpd_cli.agents.networks import GaussianPolicy, gaussian_log_prob, sample_gaussian_in_box
 from rlpd_cli.agents.sac import Batch, Params, TrainState, _as_batch, obs_shape
 from rlpd_cli.specs import AgentConfig
 
@@ -150,8 +150,7 @@ def _sample(config: AgentConfig, act_dim: int, actor_params: Params, rng: jax.Ar
             observations: jax.Array) -> tuple[jax.Array, jax.Array]:
     rng, key = jax.random.split(rng)
     mean, log_std = networks(config, act_dim).actor.apply({"params": actor_params}, observations)
-    actions = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape, mean.dtype)
-    return rng, jnp.clip(actions, -1.0, 1.0)  # to the action box, as IQL acts
+    return rng, sample_gaussian_in_box(key, mean, log_std)
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))

@@ -26,7 +26,7 @@ import numpy as np
 import optax
 from flax import struct
 
-from rlpd_cli.agents.networks import CriticEnsemble, GaussianPolicy, ValueNet, gaussian_log_prob
+from rlpd_cli.agents.networks import CriticEnsemble, GaussianPolicy, ValueNet, gaussian_log_prob, sample_gaussian_in_box
 from rlpd_cli.agents.sac import BATCH_KEYS, Batch, Params, TrainState, _as_batch, _check_batch
 from rlpd_cli.specs import AgentConfig
 
@@ -187,8 +187,7 @@ def _sample(config: AgentConfig, act_dim: int, actor_params: Params, rng: jax.Ar
             observations: jax.Array) -> tuple[jax.Array, jax.Array]:
     rng, key = jax.random.split(rng)
     mean, log_std = networks(config, act_dim).actor.apply({"params": actor_params}, observations)
-    actions = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape, mean.dtype)
-    return rng, jnp.clip(actions, -1.0, 1.0)  # the official sample_actions clips to the action box
+    return rng, sample_gaussian_in_box(key, mean, log_std)
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))

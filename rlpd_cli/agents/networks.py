@@ -154,6 +154,11 @@ class ValueNet(nn.Module):
         return nn.Dense(1, kernel_init=default_init)(x)[..., 0]
 
 
+def sample_gaussian_in_box(key: jax.Array, mean: jax.Array, log_std: jax.Array) -> jax.Array:
+    """a = clip(μ + σ·ε, −1, 1): GaussianPolicy's action, clipped to the action box as the official IQL acts."""
+    return jnp.clip(mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape, mean.dtype), -1.0, 1.0)
+
+
 def gaussian_log_prob(actions: jax.Array, mean: jax.Array, log_std: jax.Array) -> jax.Array:
     """log N(a; μ, diag σ²), summed over action dims."""
     z = (actions - mean) * jnp.exp(-log_std)
