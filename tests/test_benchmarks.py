@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -78,3 +79,31 @@ def test_pixel_update_reference_times_both_updates_without_recompiling():
         assert result[f"{name}_s_median"] > 0 and result[f"{name}_compile_s"] > 0
     assert result["reference_over_ours"] > 0
     assert "ynn_fusion_type=individual_dot" in result["xla_flags"]  # the learner's own CPU flags, for both
+
+
+def test_pixel_q_bound_curve_is_what_our_critic_reaches_and_does_not_beat():
+    """benchmarks/pixel_q_bound.py reads 'observed / limited ~ 1' as 'the critic learns the values as fast as the
+    target network lets it'. Check that reading on our real update: constant reward 1, no terminals, no entropy
+    backup, the paper's tau 0.005 (gamma 0.9 so the level, 10, is reached in a test's budget) and a critic lr fast
+    enough to fit each target. The mean Q must stay under r + gamma Q'(n) and come within 12 % of it by 1,000
+    updates (it trails by the few dozen updates the critic needs to fit r itself)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from pixel_q_bound import polyak_curve
+
+    from rlpd_cli.agents import create_agent, update
+    from rlpd_cli.specs import AgentConfig
+
+    config = AgentConfig(ensemble_size=2, num_min_qs=1, utd=25, num_layers=2, hidden_dim=16, batch_size=16,
+                         tau=0.005, discount=0.9, backup_entropy=False, critic_lr=3e-3)
+    obs_dim, act_dim, u, b = 3, 2, config.utd, config.batch_size
+    agent, rng, ratios = create_agent(config, obs_dim, act_dim, seed=0), np.random.default_rng(0), []
+    for call in range(1, 41):
+        batch = {"observations": rng.normal(size=(u, b, obs_dim)).astype(np.float32),
+                 "actions": rng.uniform(-1, 1, size=(u, b, act_dim)).astype(np.float32),
+                 "rewards": np.ones((u, b), np.float32), "masks": np.ones((u, b), np.float32),
+                 "next_observations": rng.normal(size=(u, b, obs_dim)).astype(np.float32)}
+        agent, metrics = update(agent, batch)
+        limit = 1 + config.discount * polyak_curve(np.array(call * u), 1.0, config.discount, config.tau)
+        ratios.append(float(metrics["q_mean"]) / float(limit))
+    assert max(ratios) <= 1.02, ratios
+    assert ratios[-1] >= 0.88, ratios
