@@ -1,32 +1,35 @@
 # RLPD from pixels on a CPU: the paper's V-D4RL comparison (Sec. 5 "Does RLPD transfer to pixels?": RLPD vs
 # Online, the same agent without offline data, vs BC) on the embedded pixel data, no download.
 #
-# Data: `dmc-cartpole-swingup-{medium,expert}-gen`, V-D4RL-format 64x64 npz episodes rolled out from our own
-# state SAC behaviour policies on cartpole-swingup (rlpd_cli/data/pixel_behaviour.py; expert return ~850,
-# medium ~300), 20 episodes = 10k transitions per level, generated into the store on first use
-# (`rlpd data generate dmc-cartpole-swingup-expert-gen`: ~8 min on the loaded 2-core box, ~3 min of CPU).
+# Data: `dmc-cartpole-swingup-expert-gen`, V-D4RL-format 64x64 npz episodes rolled out from our own state SAC
+# behaviour policy on cartpole-swingup (rlpd_cli/data/pixel_behaviour.py; expert return ~850), 20 episodes =
+# 10k transitions, generated into the store on first use (`rlpd data generate dmc-cartpole-swingup-expert-gen`:
+# ~2-3 min of CPU). The medium level (`dmc-cartpole-swingup-medium-gen`, return ~250) is generated the same way;
+# add it with --set "tasks=[dmc-cartpole-swingup-expert-gen, dmc-cartpole-swingup-medium-gen]" (it doubles the cost).
 # Env: the dm_control pixel env of the same task (64x64 camera 0, 3 frames stacked, action repeat 2, 500
 # agent steps); score = return / 10.
 # Agent: preset dmc_pixels (Table 2 "DMC (Pixels)" + the reference pixel config: D4PG conv encoder trained
-# by the critic only, E 10, Z 1, no entropy backup, 2 x 256 LayerNorm critics, UTD 1, initial alpha 0.1)
-# with a CPU-sized batch of 64 (32 online + 32 offline for rlpd; the paper's 128 + 128) and 3,000 env steps =
-# 6,000 frames (BC: 3,000 gradient steps); the paper's 10%DMC budget on walker is 55k steps.
+# by the critic only, E 10, Z 1, no entropy backup, 2 x 256 LayerNorm critics, initial alpha 0.1) with a
+# CPU-sized batch of 64 (32 online + 32 offline for rlpd; the paper's 128 + 128) and 4,000 env steps = 8,000
+# frames (BC: 4,000 gradient steps); the paper's 10%DMC budget on walker is 55k steps.
+# UTD 5 for rlpd and online (the preset's UTD 1 is the paper's): with tau 0.005 and gamma 0.99 a critic's values
+# can grow only as fast as its Polyak target lets them, 63 % of their level per 20k updates, and ours do exactly
+# that (benchmarks/pixel_q_bound.py; docs/results.md section 7). At UTD 1 this budget is 3.5k updates, 0.17 of
+# that time constant, and neither RLPD nor Online learns; UTD 5 gives 17.5k. On a GPU, use the preset's UTD 1
+# with the paper's budgets (suites/vd4rl.yaml) or raise budget.steps here.
 #
 # Cost, measured 2026-12-15 on the 2-core Intel Xeon box, one worker pinned per core (docs/results.md section 7):
-# rlpd / online ~870 s per run (3.2-4.0 env steps/s after start_training: one batch-64 update + one rendered
-# step; 5-episode evaluations at 0, 1k, 2k, 3k ~75-90 s each), bc ~580 s, peak RSS 1.2 GB per run; so ~1 h per
-# task on 2 workers, ~2 h for the suite. At this budget only BC learns (IQM 20 on the expert task); RLPD and
-# Online stay near the untrained agent's 7 (a 12k-step probe, 1 seed each: both ~20). The paper's pixel claim
-# needs a larger budget than a CPU gives in an afternoon: on a GPU, raise budget.steps (and agent.batch_size).
+# rlpd / online ~50 min per run (1.2-1.3 env steps/s: 5 batch-64 updates + one rendered step; 3-episode
+# evaluations at 0, 1k, 2k, 3k, 4k), bc ~12 min, peak RSS 1.6 GB per run: 9 runs, ~5.3 core-hours, ~2.7 h on
+# 2 workers.
 name: pixels
 description: RLPD vs Online vs BC from 64x64 pixels on the embedded cartpole-swingup data (CPU-sized)
 seeds: 3
-budget: {steps: 3000, start_training: 500, eval_every: 1000, eval_episodes: 5, log_every: 250, checkpoint_every: 1000}
+budget: {steps: 4000, start_training: 500, eval_every: 1000, eval_episodes: 3, log_every: 250, checkpoint_every: 1000}
 agent: {preset: dmc_pixels, batch_size: 64}
 tasks:
   - {name: dmc-cartpole-swingup-expert-gen}
-  - {name: dmc-cartpole-swingup-medium-gen}
 variants:
-  rlpd: {}
-  online: {algo: online}
+  rlpd: {utd: 5}
+  online: {algo: online, utd: 5}
   bc: {algo: bc}

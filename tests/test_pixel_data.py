@@ -184,10 +184,13 @@ def test_pixel_suite_is_rlpd_online_bc_on_the_embedded_data(tmp_path):
     from rlpd_cli import api
 
     runs = api.plan(Path(__file__).resolve().parent.parent / "suites" / "pixels.yaml", tmp_path / "out")
-    assert len(runs) == 2 * 3 * 3
-    assert {r.spec.task.name for r in runs} == {"dmc-cartpole-swingup-expert-gen", "dmc-cartpole-swingup-medium-gen"}
+    assert len(runs) == 1 * 3 * 3
+    assert {r.spec.task.name for r in runs} == {"dmc-cartpole-swingup-expert-gen"}
     agents = {r.spec.variant: r.spec.agent for r in runs}
     assert sorted(agents) == ["bc", "online", "rlpd"]
+    # UTD 5 where the env is stepped: the measured budget at which the critic's values grow far enough (results 7)
+    assert (agents["rlpd"].utd, agents["online"].utd, agents["bc"].utd) == (5, 5, 1)
+    assert {r.spec.budget.steps for r in runs} == {4000}
     assert all((a.encoder, a.batch_size, a.ensemble_size, a.num_min_qs) == ("d4pg", 64, 10, 1) for a in agents.values())
     assert agents["rlpd"].offline_batch_size == 32 and agents["online"].offline_batch_size == 0
     assert agents["bc"].algo == "bc"
