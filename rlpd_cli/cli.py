@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import shlex
+import signal
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -479,8 +480,16 @@ def data_train_behaviour(
         highlight=False)
 
 
+def _stop_like_ctrl_c(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def main() -> None:
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
+    # `kill`, a scheduler's preemption and a launcher started with `nohup ... &` (which the shell starts with
+    # SIGINT ignored) all send SIGTERM: stop as on Ctrl-C, checkpointing the workers, instead of dying and
+    # leaving them running unsupervised.
+    signal.signal(signal.SIGTERM, _stop_like_ctrl_c)
     try:
         app(prog_name="rlpd")
     except RlpdError as exc:

@@ -187,13 +187,14 @@ def test_sigkilled_worker_is_failed_and_the_other_run_finishes(tmp_path, minari_
     assert "Traceback" not in output and "did not finish" in output
 
 
-def ctrl_c_after_step(suite: Path, out: Path, step: int = 250) -> tuple[list[str], str]:
-    """`rlpd run SUITE --out OUT` as a terminal would run it, Ctrl-C (SIGINT) once a run has passed `step`.
-    Asserts the launcher exits 130; returns the command (to run it again) and the launcher's output."""
+def ctrl_c_after_step(suite: Path, out: Path, step: int = 250, sig: signal.Signals = signal.SIGINT,
+                      **popen) -> tuple[list[str], str]:
+    """`rlpd run SUITE --out OUT` as a terminal would run it, Ctrl-C (SIGINT, or `sig`) once a run has passed
+    `step`. Asserts the launcher exits 130; returns the command (to run it again) and the launcher's output."""
     cmd = [sys.executable, "-m", "rlpd_cli", "run", str(suite), "--out", str(out)]
-    launcher = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    launcher = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen)
     _wait_for(lambda: next((s for s in statuses(out).values() if s.get("step", 0) > step), None))
-    launcher.send_signal(signal.SIGINT)
+    launcher.send_signal(sig)
     output, _ = launcher.communicate(timeout=120)
     assert launcher.returncode == 130, output
     return cmd, output
@@ -217,6 +218,21 @@ def test_ctrl_c_interrupts_and_the_same_command_resumes(tmp_path, minari_store):
     assert list(evals["step"]) == [0, 150, 300, 450, 600, 750, 900, 1050, 1200]  # no gaps, no duplicates
     train = pd.read_csv(rd.path / "train.csv")
     assert train["step"].is_monotonic_increasing and train["step"].is_unique
+
+
+def test_sigterm_to_a_background_launcher_stops_it_like_ctrl_c(tmp_path, minari_store):
+    """`nohup rlpd run ... &` starts the launcher with SIGINT ignored, so only SIGTERM (`kill`) reaches it: it
+    must checkpoint its workers and exit, not die and leave them training unsupervised."""
+    out = tmp_path / "out"
+    _, output = ctrl_c_after_step(tiny_suite(tmp_path, steps=1200), out, sig=signal.SIGTERM,
+                                  preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    assert "Resume with the same command" in output and "Traceback" not in output
+    (status,) = statuses(out).values()
+    assert status["state"] == "interrupted"
+    (rd,) = find_run_dirs(out)
+    assert json.loads((rd.path / "checkpoint" / "loop.json").read_text())["step"] > 250
+    with pytest.raises(ProcessLookupError):  # the worker stopped with the launcher
+        os.kill(status["pid"], 0)
 
 
 def test_diverging_run_is_recorded_with_its_step(tmp_path, minari_store):
