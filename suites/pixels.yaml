@@ -20,7 +20,7 @@
 #
 # Cost, measured 2026-12-15 on the 2-core Intel Xeon box, one worker pinned per core (docs/results.md section 7):
 # rlpd / online ~50 min per run (1.2-1.3 env steps/s: 5 batch-64 updates + one rendered step; 3-episode
-# evaluations at 0, 1k, 2k, 3k, 4k), bc ~12 min, peak RSS 1.6 GB per run: 9 runs, ~5.3 core-hours, ~2.7 h on
+# evaluations at 0, 1k, 2k, 3k, 4k), bc ~12 min, peak RSS 1.6 GB per run: 9 runs, ~5.5 core-hours, ~2.8 h on
 # 2 workers.
 name: pixels
 description: RLPD vs Online vs BC from 64x64 pixels on the embedded cartpole-swingup data (CPU-sized)
