@@ -7,12 +7,12 @@ exactly after every update still raises its *target* values by only tau * (r + g
 
 for a mean reward r per transition; the online critic sits one backup above it, r + gamma Q'(n). So the values of
 a gamma = 0.99, tau = 0.005 critic need 1 / (tau (1 - gamma)) = 20,000 updates to reach 63 % of their level
-r / (1 - gamma), whatever the data or the network. This script reads run dirs (train.csv: q_mean_offline /
-q_mean_online; run.json: gamma, tau, utd, start_training), takes r from the task's offline data (its mean reward
-per transition), prints observed against that curve per logged step for the runs with offline data, and optionally plots it (Online for contrast).
+r / (1 - gamma), whatever the data or the network. This script reads run dirs (train.csv: q_mean_offline, or
+q_mean for Online; run.json: gamma, tau, utd, start_training), takes r from the task's offline data (its mean
+reward per transition), prints observed against that curve per logged step for the runs with offline data, and
+optionally plots them all (Online for contrast). benchmarks/evidence.sh, section 7:
 
-    rlpd run suites/pixels.yaml --tasks dmc-cartpole-swingup-expert-gen --variants rlpd,online --seeds 3 \
-        --set agent.utd=5 --set budget.steps=4000 --set budget.eval_every=1000 --set budget.eval_episodes=3 --out OUT
+    rlpd run suites/pixels.yaml --variants rlpd,online --out OUT
     python benchmarks/pixel_q_bound.py OUT [OTHER_ROOTS ...] [--plot docs/img/pixels_q_bound.png]
 
 A ratio near 1 means the critic learns the data's values as fast as the target network lets it: more updates per
@@ -51,7 +51,7 @@ def read_runs(roots: list[Path]) -> list[dict]:
             spec, train = json.loads(spec_file.read_text()), spec_file.parent / "train.csv"
             if not train.exists() or spec["agent"].get("algo", "rlpd") not in ("rlpd", "online"):
                 continue
-            runs.append({"dir": spec_file.parent, "spec": spec, "train": pd.read_csv(train)})
+            runs.append({"spec": spec, "train": pd.read_csv(train)})
     return runs
 
 
@@ -73,9 +73,9 @@ def main() -> None:
         offline = "q_mean_offline" in t and t.q_mean_offline.notna().any()
         column = "q_mean_offline" if offline else "q_mean"
         reward = rewards[r["spec"]["task"]["name"]]
-        target = polyak_curve(updates, reward, agent["discount"], agent["tau"])
+        limit = reward + agent["discount"] * polyak_curve(updates, reward, agent["discount"], agent["tau"])
         curves.append({"label": f"{r['spec']['variant']} UTD {agent['utd']} seed {r['spec']['seed']}",
-                       "updates": updates, "q": t[column].to_numpy(), "online_q": reward + agent["discount"] * target,
+                       "updates": updates, "q": t[column].to_numpy(), "limit": limit,
                        "column": column, "offline": offline, "tau": agent["tau"], "gamma": agent["discount"], "reward": reward})
 
     for name, reward in rewards.items():
@@ -86,7 +86,7 @@ def main() -> None:
               f"63 % after {n_63:,.0f} updates, 90 % after {np.log(10) * n_63:,.0f})")
         print("| updates | observed Q | Polyak-limited Q (r + gamma Q') | observed / limited |")
         print("|---|---|---|---|")
-        for n, q, lim in zip(c["updates"], c["q"], c["online_q"], strict=True):
+        for n, q, lim in zip(c["updates"], c["q"], c["limit"], strict=True):
             if n > 0:
                 print(f"| {n:,.0f} | {q:.1f} | {lim:.1f} | {q / lim:.2f} |")
 

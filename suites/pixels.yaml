@@ -19,7 +19,7 @@
 # with the paper's budgets (suites/vd4rl.yaml) or raise budget.steps here.
 #
 # Cost, measured 2026-12-15 on the 2-core Intel Xeon box, one worker pinned per core (docs/results.md section 7):
-# rlpd / online ~50 min per run (1.2-1.3 env steps/s: 5 batch-64 updates + one rendered step; 3-episode
+# rlpd / online ~50 min per run (1.0-1.3 env steps/s: 5 batch-64 updates + one rendered step; 3-episode
 # evaluations at 0, 1k, 2k, 3k, 4k), bc ~12 min, peak RSS 1.6 GB per run: 9 runs, ~5.5 core-hours, ~2.8 h on
 # 2 workers.
 name: pixels
