@@ -107,3 +107,32 @@ def test_pixel_q_bound_curve_is_what_our_critic_reaches_and_does_not_beat():
         ratios.append(float(metrics["q_mean"]) / float(limit))
     assert max(ratios) <= 1.02, ratios
     assert ratios[-1] >= 0.88, ratios
+
+
+def test_pixel_seeds_merges_run_dirs_over_the_record_and_uses_the_reports_estimators(tmp_path):
+    """benchmarks/pixel_seeds.py: a run dir's evaluations replace the record's rows for the same variant, seed and
+    step (and add new seeds), and the table's IQM / P(RLPD > Online) are rlpd_cli.report.stats' on those scores."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import pandas as pd
+    from pixel_seeds import COLUMNS, merge, run_rows, table
+
+    from rlpd_cli.report.stats import bootstrap_ci, poi_ci
+
+    record = pd.DataFrame([("rlpd", 0, 1000, 10.0, "old", "d"), ("rlpd", 1, 1000, 20.0, "old", "d"),
+                           ("online", 0, 1000, 1.0, "old", "d"), ("online", 1, 1000, 99.0, "old", "d")],
+                          columns=COLUMNS)
+    for variant, seed, scores in [("online", 1, [3.0, 2.0]), ("rlpd", 2, [4.0, 30.0])]:
+        run = tmp_path / "pixels" / "t" / variant / f"seed_{seed}-abc"
+        run.mkdir(parents=True)
+        (run / "run.json").write_text(json.dumps({"variant": variant, "seed": seed}))
+        pd.DataFrame({"step": [0, 1000], "normalized_score": scores}).to_csv(run / "eval.csv", index=False)
+    scores = merge(record, run_rows([tmp_path], "here"))
+    at = scores[scores["step"] == 1000]
+    assert at[(at["variant"] == "online") & (at["seed"] == 1)]["score"].tolist() == [2.0]  # the run dir wins
+    assert sorted(at[at["variant"] == "rlpd"]["score"]) == [10.0, 20.0, 30.0]
+    assert (scores["step"] == 0).sum() == 2
+    (row,) = table(scores, reps=200)
+    rlpd, online = np.array([10.0, 20.0, 30.0]), np.array([1.0, 2.0])
+    assert row["rlpd"]["iqm"] == bootstrap_ci([rlpd], reps=200)
+    assert row["p_rlpd_gt_online"] == poi_ci([rlpd], [online], reps=200)
+    assert row["p_rlpd_gt_online"].point == 1.0
