@@ -18,13 +18,16 @@
 # that time constant, and neither RLPD nor Online learns; UTD 5 gives 17.5k. On a GPU, use the preset's UTD 1
 # with the paper's budgets (suites/vd4rl.yaml) or raise budget.steps here.
 #
+# Seeds: 5. With 3 the comparison is within the noise at 3k env steps (P(RLPD > Online) 0.78 [0.33, 1.00]);
+# with 5 it is not (0.92 [0.68, 1.00]); at 4k Online has caught up (0.67 [0.20, 1.00], 3 Online seeds measured;
+# docs/results.md section 7c). --seeds 3 for a shorter look.
 # Cost, measured 2026-12-15 on the 2-core Intel Xeon box, one worker pinned per core (docs/results.md section 7):
 # rlpd / online ~50 min per run (1.0-1.3 env steps/s: 5 batch-64 updates + one rendered step; 3-episode
-# evaluations at 0, 1k, 2k, 3k, 4k), bc ~12 min, peak RSS 1.6 GB per run: 9 runs, ~5.5 core-hours, ~2.8 h on
-# 2 workers.
+# evaluations at 0, 1k, 2k, 3k, 4k), bc ~12 min, peak RSS 1.6 GB per run: 15 runs, ~9.3 core-hours, ~4.7 h on
+# 2 workers (3 seeds: 9 runs, ~2.8 h). On the 2-core AMD EPYC (2026-12-17) rlpd / online took 70-95 min per run.
 name: pixels
 description: RLPD vs Online vs BC from 64x64 pixels on the embedded cartpole-swingup data (CPU-sized)
-seeds: 3
+seeds: 5
 budget: {steps: 4000, start_training: 500, eval_every: 1000, eval_episodes: 3, log_every: 250, checkpoint_every: 1000}
 agent: {preset: dmc_pixels, batch_size: 64}
 tasks:

@@ -184,7 +184,7 @@ def test_pixel_suite_is_rlpd_online_bc_on_the_embedded_data(tmp_path):
     from rlpd_cli import api
 
     runs = api.plan(Path(__file__).resolve().parent.parent / "suites" / "pixels.yaml", tmp_path / "out")
-    assert len(runs) == 1 * 3 * 3
+    assert len(runs) == 1 * 3 * 5
     assert {r.spec.task.name for r in runs} == {"dmc-cartpole-swingup-expert-gen"}
     agents = {r.spec.variant: r.spec.agent for r in runs}
     assert sorted(agents) == ["bc", "online", "rlpd"]
