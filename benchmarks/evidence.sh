@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces the evidence in docs/results.md with the project's own commands (~5 h on 2 CPU cores for sections 1-5: 10 x 3 quickstart seeds,
 # the batch-256 baseline, 4 x 5 hypothesis seeds at 8k steps, 3 x 5 prior-SoTA seeds; section 6 adds ~7.5 core-hours, ~3.7 h on 2 cores;
-# section 7 (pixels) ~7 core-hours, ~3.5 h on 2 cores).
+# section 7 (pixels) ~11 core-hours, ~5.5 h on 2 cores).
 # Each experiment gets its own results root so that each report holds exactly one comparison.
 set -euo pipefail
 OUT=${OUT:-results/evidence}
@@ -44,10 +44,13 @@ rlpd ablate --suite suites/locomotion-cpu.yaml --factor utd --levels 1 --set bud
 rlpd ablate --suite suites/locomotion-cpu.yaml --factor utd --levels 5 --set budget.steps=20000 --out "$OUT/utd-wall"
 python benchmarks/utd_budget.py "$OUT/locomotion" "$OUT/utd-wall"
 
-# 7. Pixels: RLPD vs Online vs BC from 64x64 images on the embedded cartpole-swingup expert data (issue 12), 3 seeds;
-# 9 runs, ~5.5 core-hours (~2.8 h on 2 cores). Then the same agent at UTD 1 for 12k env steps (1 seed each, the
-# Polyak-limited critic of section 7; ~1.7 core-hours) and the critic's values against that limit.
+# 7. Pixels: RLPD vs Online vs BC from 64x64 images on the embedded cartpole-swingup expert data (issue 12), 5 seeds;
+# 15 runs, ~9 core-hours on the Xeon (~4.6 h on 2 cores; ~1.4x that on the AMD EPYC). Per seed and aggregated,
+# merged with the kept record of earlier sessions' seeds (benchmarks/results/pixels_scores.csv; --save adds these).
+# Then the same agent at UTD 1 for 12k env steps (1 seed each, the Polyak-limited critic of section 7;
+# ~1.7 core-hours) and the critic's values against that limit.
 rlpd run suites/pixels.yaml --out "$OUT/pixels"
+python benchmarks/pixel_seeds.py "$OUT/pixels" --plot "$OUT/pixels/seeds.png"
 rlpd run suites/pixels.yaml --variants rlpd,online --seeds 1 --set agent.utd=1 --set budget.steps=12000 \
   --set budget.eval_every=2000 --set budget.checkpoint_every=2000 --out "$OUT/pixels-utd1"
 python benchmarks/pixel_q_bound.py "$OUT/pixels" "$OUT/pixels-utd1"

@@ -8,7 +8,7 @@ same variant, seed and step), then prints, per evaluation step, every seed's sco
 stratified-bootstrap CI and P(RLPD > Online) with its CI (the report's own estimators,
 `rlpd_cli/report/stats.py`), and optionally plots the per-seed curves:
 
-    rlpd run suites/pixels.yaml --seeds 5 --out OUT
+    rlpd run suites/pixels.yaml --out OUT
     python benchmarks/pixel_seeds.py OUT [--save --machine "$(lscpu | grep 'Model name')"] [--plot PNG]
 
 `--save` writes the merged rows back to the record, so the next session's table starts from them. BC's steps are
