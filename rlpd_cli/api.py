@@ -65,12 +65,13 @@ def _suite(suite: Suite | str | Path) -> Suite:
     return suite if isinstance(suite, Suite) else load_suite(suite)
 
 
-def plan(suite: Suite | str | Path, out: str | Path = "results", *, seeds: int | None = None,
+def plan(suite: Suite | str | Path, out: str | Path = "results", *, seeds: int | Sequence[int] | None = None,
          tasks: Sequence[str] | None = None, variants: Sequence[str] | None = None,
          variant_table: dict[str, Variant] | None = None) -> list[PlannedRun]:
     """Every run of a suite (tasks x variants x seeds), each with its run directory and state; writes nothing."""
     from rlpd_cli import runner
 
+    seeds = seeds if seeds is None or isinstance(seeds, int) else list(seeds)
     return runner.plan(_suite(suite), Path(out), seeds=seeds, tasks=list(tasks) if tasks else None,
                        variants=list(variants) if variants else None, variant_table=variant_table)
 
@@ -82,7 +83,7 @@ def ablation_variants(factors: Sequence[str], levels: Sequence[str] = ()) -> dic
     return runner.ablation_variants(list(factors), list(levels))
 
 
-def run(suite: Suite | str | Path, out: str | Path = "results", *, seeds: int | None = None,
+def run(suite: Suite | str | Path, out: str | Path = "results", *, seeds: int | Sequence[int] | None = None,
         tasks: Sequence[str] | None = None, variants: Sequence[str] | None = None,
         variant_table: dict[str, Variant] | None = None, workers: int | None = None, force: bool = False,
         backend: str | None = None, ray_address: str | None = None, download: bool = False,

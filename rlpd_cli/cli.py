@@ -84,12 +84,20 @@ def _complete_trackers(incomplete: str) -> list[str]:
     return _complete_list(list(TRACKERS), incomplete)
 
 
+def _seeds(value: str | None) -> int | list[int] | None:
+    from rlpd_cli.plan import parse_seeds
+
+    return None if value is None else parse_seeds(value)
+
+
 def _csv(value: str | None) -> list[str] | None:
     return [v.strip() for v in value.split(",") if v.strip()] if value else None
 
 
 # -- options shared by `run` and `ablate` -----------------------------------------------------------------
-SeedsOpt = Annotated[int | None, typer.Option("--seeds", help="Seed count (0..N-1); overrides the suite's.")]
+SeedsOpt = Annotated[str | None, typer.Option("--seeds", help="Seeds, overriding the suite's: a count N (0..N-1), a "
+                                               "range A-B or a list a,b,c; --seeds 3-4 plans the same runs (same "
+                                               "run ids) as the seed-3 and seed-4 runs of --seeds 5.")]
 TasksOpt = Annotated[str | None, typer.Option("--tasks", help="Comma-separated subset of the suite's tasks.",
                                               autocompletion=_complete_tasks)]
 WorkersOpt = Annotated[int | None, typer.Option("--workers", help="Concurrent runs (default: CPU count).")]
@@ -133,7 +141,7 @@ def run(
     from rlpd_cli import api
 
     suite = api.load_suite(suite_file, set_ or [], log=log, video=video)
-    runs = api.plan(suite, out, seeds=seeds, tasks=_csv(tasks), variants=_csv(variants))
+    runs = api.plan(suite, out, seeds=_seeds(seeds), tasks=_csv(tasks), variants=_csv(variants))
     _execute(suite, runs, out, dry_run=dry_run, force=force, workers=workers, backend=backend,
              ray_address=ray_address, download=download)
 
@@ -164,7 +172,7 @@ def ablate(
 
     suite = api.load_suite(suite_file or QUICKSTART, set_ or [], log=log, video=video)
     table = api.ablation_variants(factor, levels or [])
-    runs = api.plan(suite, out, seeds=seeds, tasks=_csv(tasks), variant_table=table)
+    runs = api.plan(suite, out, seeds=_seeds(seeds), tasks=_csv(tasks), variant_table=table)
     _execute(suite, runs, out, dry_run=dry_run, force=force, workers=workers, backend=backend,
              ray_address=ray_address, download=download)
 

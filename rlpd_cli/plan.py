@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import difflib
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,7 +38,7 @@ def plan_suite(
     suite: Suite,
     out: Path,
     *,
-    seeds: int | None = None,
+    seeds: int | list[int] | None = None,
     tasks: list[str] | None = None,
     variants: list[str] | None = None,
     variant_table: dict[str, Variant] | None = None,
@@ -46,9 +47,11 @@ def plan_suite(
     table: dict[str, Variant] = variant_table or {name: (fields, {}) for name, fields in suite.variants.items()}
     entries = _select(suite.tasks, [t.name for t in suite.tasks], tasks, "task")
     chosen_variants = _select(list(table), list(table), variants, "variant")
-    seed_list = list(range(seeds)) if seeds is not None else suite.seed_list
-    if seeds is not None and seeds < 1:
+    if isinstance(seeds, int) and seeds < 1:
         raise SuiteError(f"--seeds {seeds}: need at least one seed")
+    if isinstance(seeds, list) and (not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0):
+        raise SuiteError(f"--seeds {seeds}: need a non-empty list of distinct seeds >= 0")
+    seed_list = suite.seed_list if seeds is None else list(range(seeds)) if isinstance(seeds, int) else list(seeds)
     runs = []
     for entry in entries:
         for name in chosen_variants:
@@ -61,6 +64,29 @@ def plan_suite(
                                budget=budget, factors=factors, logging=suite.logging, label=label)
                 runs.append(PlannedRun(spec, RunDir(run_dir_for(out, spec))))
     return runs
+
+
+def parse_seeds(text: str) -> int | list[int]:
+    """`--seeds`: a count N (seeds 0..N-1), an inclusive range A-B, or a list a,b,c. Same run ids either way:
+    `--seeds 3-4` plans exactly the seed-3 and seed-4 runs that `--seeds 5` plans."""
+    text = text.strip()
+    hint = "write a count (--seeds 5 = seeds 0-4), a range (--seeds 3-4) or a list (--seeds 1,2,7)"
+    try:
+        if re.fullmatch(r"\d+", text):
+            return int(text)
+        if m := re.fullmatch(r"(\d+)\s*-\s*(\d+)", text):
+            lo, hi = int(m[1]), int(m[2])
+            if lo > hi:
+                raise SuiteError(f"--seeds {text}: the range is empty ({lo} > {hi})", hint=hint)
+            return list(range(lo, hi + 1))
+        if re.fullmatch(r"\d+(\s*,\s*\d+)+,?", text):
+            seeds = [int(v) for v in text.split(",") if v.strip()]
+            if len(set(seeds)) != len(seeds):
+                raise SuiteError(f"--seeds {text}: a seed is listed twice", hint=hint)
+            return seeds
+    except ValueError:
+        pass
+    raise SuiteError(f"--seeds {text!r}: not a seed count, range or list", hint=hint)
 
 
 def _select(items: list[Any], names: list[str], wanted: list[str] | None, what: str) -> list[Any]:

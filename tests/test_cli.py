@@ -57,6 +57,13 @@ def test_ablate_defaults_to_the_quickstart_and_expands_grids(tmp_path):
                 str(tmp_path), env={"COLUMNS": "250"})
     assert grid.returncode == 0, grid.stderr
     assert "4 planned run(s)" in grid.stdout
+    picked = rlpd("ablate", "--factor", "layernorm", "--seeds", "3-4", "--dry-run", "--out", str(tmp_path),
+                  env={"COLUMNS": "250"})
+    assert picked.returncode == 0 and "4 planned run(s)" in picked.stdout, picked.stderr
+    rows = [ln.split("│") for ln in picked.stdout.splitlines() if "layernorm=" in ln and "│" in ln]
+    assert sorted({row[3].strip() for row in rows}) == ["3", "4"]
+    backwards = rlpd("ablate", "--factor", "layernorm", "--seeds", "4-2", "--dry-run", "--out", str(tmp_path))
+    assert backwards.returncode == 2 and "--seeds 4-2" in backwards.stderr and "Traceback" not in backwards.stderr
     bad = rlpd("ablate", "--factor", "layernorn", "--dry-run")
     assert bad.returncode == 2 and "layernorm" in bad.stderr and "Traceback" not in bad.stderr
 

@@ -143,6 +143,28 @@ def test_plan_filters_and_errors(tmp_path):
         plan_suite(suite, tmp_path, tasks=["hopper-medium"])
 
 
+def test_seeds_as_a_range_or_list_plan_the_same_runs_as_the_count(tmp_path):
+    """`--seeds 3-4` / `--seeds 1,3` pick seeds out of `--seeds 5` with the same run ids and run dirs, so a suite's
+    seeds can be spread over machines or sessions and still land in (and resume) the same run dirs."""
+    from rlpd_cli.plan import parse_seeds
+
+    suite = load_suite(write(tmp_path, GOOD))
+    full = {(r.spec.variant, r.spec.seed): (r.spec.run_id, r.run_dir.path) for r in plan_suite(suite, tmp_path, seeds=5)}
+    assert parse_seeds("5") == 5 and parse_seeds("3-4") == [3, 4] and parse_seeds(" 1, 3 ") == [1, 3]
+    for text, seeds in (("3-4", [3, 4]), ("1,3", [1, 3]), ("7", list(range(7)))):
+        runs = plan_suite(suite, tmp_path, seeds=parse_seeds(text))
+        assert sorted({r.spec.seed for r in runs}) == seeds
+        for r in runs:
+            if r.spec.seed < 5:
+                assert (r.spec.run_id, r.run_dir.path) == full[(r.spec.variant, r.spec.seed)]
+    for bad, message in (("4-2", "range is empty"), ("1,1", "listed twice"), ("x", "not a seed count"),
+                         ("-1", "not a seed count"), ("0", "at least one seed")):
+        with pytest.raises(SuiteError, match=message):
+            plan_suite(suite, tmp_path, seeds=parse_seeds(bad))
+    with pytest.raises(SuiteError, match="distinct seeds"):
+        plan_suite(suite, tmp_path, seeds=[2, 2])
+
+
 def test_agent_defaults_match_paper_table_1():
     cfg = AgentConfig()
     assert cfg.batch_size == 256 and cfg.offline_ratio == 0.5  # 128 online + 128 offline
