@@ -3,12 +3,13 @@
 The pixel suite's runs take most of an hour each on a CPU, so they are spread over sessions and machines, and a
 run dir does not outlive the machine it ran on. `benchmarks/results/pixels_scores.csv` is the record: one row per
 (variant, seed, evaluation step) with its normalized score, the machine and the date. This script merges that
-record with the eval.csv of every run dir under the roots given (a run dir's rows replace the record's for the
-same variant, seed and step), then prints, per evaluation step, every seed's score, the IQM with its 95 %
-stratified-bootstrap CI and P(RLPD > Online) with its CI (the report's own estimators,
-`rlpd_cli/report/stats.py`), and optionally plots the per-seed curves:
+record with the evaluations of the suite's task in every run dir under the roots given, read the way `rlpd report`
+reads them (a run dir replaces all the record's rows of its variant and seed once it has evaluated as far, so a
+seed's curve is one run's), then prints, per evaluation step, every seed's score, the IQM with its 95 %
+stratified-bootstrap CI and P(RLPD > Online) with its CI (the report's own estimators, `rlpd_cli/report/stats.py`),
+and optionally plots the per-seed curves:
 
-    rlpd run suites/pixels.yaml --out OUT
+    rlpd run suites/pixels.yaml --out OUT              # or a part of it: --seeds 3-4 --variants online
     python benchmarks/pixel_seeds.py OUT [--save --machine "$(lscpu | grep 'Model name')"] [--plot PNG]
 
 `--save` writes the merged rows back to the record, so the next session's table starts from them. BC's steps are
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
-import json
+import sys
 from pathlib import Path
 
 import pandas as pd
@@ -27,28 +28,55 @@ import pandas as pd
 RECORD = Path(__file__).resolve().parent / "results" / "pixels_scores.csv"
 COLUMNS = ["variant", "seed", "step", "score", "machine", "date"]
 VARIANTS = ("rlpd", "online", "bc")
+TASK = "dmc-cartpole-swingup-expert-gen"  # the suite's task; the record holds this task only
 
 
-def run_rows(roots: list[Path], machine: str) -> pd.DataFrame:
-    """Every evaluation of every run dir under the roots (step 0 included), as record rows."""
-    from rlpd_cli.results import find_run_dirs
+def run_rows(roots: list[Path], machine: str, task: str = TASK) -> pd.DataFrame:
+    """Every evaluation (step 0 included) of the pixel task's runs under the roots, as record rows.
 
-    rows = []
+    Read with the report's own collector (`rlpd_cli.report.collect`), so the same runs count as in `rlpd report`:
+    failed and diverged runs and superseded configs are left out (its warnings are printed), runs still in
+    progress count with the evaluations they have. A row's date is its run's last status update.
+    """
+    from rlpd_cli.errors import RlpdError
+    from rlpd_cli.report.collect import collect
+
+    frames = []
     for root in roots:
-        for run in find_run_dirs(root):
-            spec = json.loads((run.path / "run.json").read_text())
-            evals = run.path / "eval.csv"
-            if not evals.exists():
-                continue
-            day = dt.date.fromtimestamp(evals.stat().st_mtime).isoformat()
-            for step, score in pd.read_csv(evals)[["step", "normalized_score"]].itertuples(index=False):
-                rows.append((spec["variant"], int(spec["seed"]), int(step), round(float(score), 1), machine, day))
-    return pd.DataFrame(rows, columns=COLUMNS)
+        try:
+            got = collect(root)
+        except RlpdError as exc:
+            raise SystemExit(f"pixel_seeds.py: {exc}") from None
+        for warning in got.warnings:
+            print(f"warning: {warning}", file=sys.stderr)
+        evals = got.evals[got.evals["task"] == task] if not got.evals.empty else got.evals
+        if evals.empty:
+            continue
+        updated = got.runs.drop_duplicates("run_id").set_index("run_id")["updated_at"]
+        days = evals["run_id"].map(updated).map(lambda t: dt.datetime.fromtimestamp(t, dt.UTC).date().isoformat())
+        frames.append(pd.DataFrame({"variant": evals["variant"].astype(str), "seed": evals["seed"].astype(int),
+                                    "step": evals["step"].astype(int), "score": evals["score"].astype(float).round(1),
+                                    "machine": machine, "date": days}))
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=COLUMNS)
 
 
 def merge(record: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
-    both = pd.concat([record, runs], ignore_index=True)
-    both = both.drop_duplicates(["variant", "seed", "step"], keep="last")
+    """The record with each (variant, seed) that a run dir has evaluated at least as far replaced by that run.
+
+    A seed's curve always comes from one run: a rerun that has not yet reached the record's last step for that
+    seed leaves the record's rows as they are (and says so), instead of mixing two runs' evaluations in one curve.
+    """
+    keep = [record]
+    reach = record.groupby(["variant", "seed"])["step"].max().to_dict() if not record.empty else {}
+    for (variant, seed), one in runs.groupby(["variant", "seed"]):
+        if one["step"].max() >= reach.get((variant, seed), -1):
+            keep[0] = keep[0][(keep[0]["variant"] != variant) | (keep[0]["seed"] != seed)]
+            keep.append(one)
+        else:
+            print(f"note: {variant} seed {seed} in the run dirs stops at step {one['step'].max()}, the record's "
+                  f"reaches {reach[(variant, seed)]}: the record's rows are kept", file=sys.stderr)
+    parts = [k for k in keep if not k.empty]
+    both = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=COLUMNS)
     return both.sort_values(["variant", "seed", "step"], key=_variant_order).reset_index(drop=True)
 
 

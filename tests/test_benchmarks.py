@@ -3,6 +3,7 @@ measurement; real figures come from running them at full size, see benchmarks/RE
 
 from __future__ import annotations
 
+import datetime as dt
 import json
 import subprocess
 import sys
@@ -110,27 +111,31 @@ def test_pixel_q_bound_curve_is_what_our_critic_reaches_and_does_not_beat():
 
 
 def test_pixel_seeds_merges_run_dirs_over_the_record_and_uses_the_reports_estimators(tmp_path):
-    """benchmarks/pixel_seeds.py: a run dir's evaluations replace the record's rows for the same variant, seed and
-    step (and add new seeds), and the table's IQM / P(RLPD > Online) are rlpd_cli.report.stats' on those scores."""
+    """benchmarks/pixel_seeds.py: a run dir's evaluations replace the record's rows of its variant and seed once it
+    has evaluated as far (a shorter rerun leaves them; new seeds are added), runs are counted as `rlpd report` counts them (in-progress in; diverged runs and other
+    tasks out), and the table's IQM / P(RLPD > Online) are rlpd_cli.report.stats' on those scores."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import pandas as pd
     from pixel_seeds import COLUMNS, merge, run_rows, table
 
     from rlpd_cli.report.stats import bootstrap_ci, poi_ci
+    from rlpd_cli.report.synthetic import write_run
 
     record = pd.DataFrame([("rlpd", 0, 1000, 10.0, "old", "d"), ("rlpd", 1, 1000, 20.0, "old", "d"),
                            ("online", 0, 1000, 1.0, "old", "d"), ("online", 1, 1000, 99.0, "old", "d")],
                           columns=COLUMNS)
-    for variant, seed, scores in [("online", 1, [3.0, 2.0]), ("rlpd", 2, [4.0, 30.0])]:
-        run = tmp_path / "pixels" / "t" / variant / f"seed_{seed}-abc"
-        run.mkdir(parents=True)
-        (run / "run.json").write_text(json.dumps({"variant": variant, "seed": seed}))
-        pd.DataFrame({"step": [0, 1000], "normalized_score": scores}).to_csv(run / "eval.csv", index=False)
+    task = "dmc-cartpole-swingup-expert-gen"
+    write_run(tmp_path, "pixels", task, "online", 1, [0, 1000], [3.0, 2.0])
+    write_run(tmp_path, "pixels", task, "rlpd", 0, [0], [9.0], state="running")  # not as far as the record: ignored
+    write_run(tmp_path, "pixels", task, "rlpd", 2, [0, 1000], [4.0, 30.0], state="running")  # in progress: counts
+    write_run(tmp_path, "pixels", task, "rlpd", 3, [0, 1000], [5.0, 77.0], state="diverged")  # the report drops it
+    write_run(tmp_path, "pixels", "dmc-cartpole-swingup-medium-gen", "rlpd", 4, [0, 1000], [6.0, 88.0])  # other task
     scores = merge(record, run_rows([tmp_path], "here"))
     at = scores[scores["step"] == 1000]
     assert at[(at["variant"] == "online") & (at["seed"] == 1)]["score"].tolist() == [2.0]  # the run dir wins
     assert sorted(at[at["variant"] == "rlpd"]["score"]) == [10.0, 20.0, 30.0]
-    assert (scores["step"] == 0).sum() == 2
+    assert (scores["step"] == 0).sum() == 2 and set(scores["seed"]) == {0, 1, 2}
+    assert set(scores.loc[scores["machine"] == "here", "date"]) == {dt.datetime.now(dt.UTC).date().isoformat()}
     (row,) = table(scores, reps=200)
     rlpd, online = np.array([10.0, 20.0, 30.0]), np.array([1.0, 2.0])
     assert row["rlpd"]["iqm"] == bootstrap_ci([rlpd], reps=200)
