@@ -68,7 +68,11 @@ def _suite(suite: Suite | str | Path) -> Suite:
 def plan(suite: Suite | str | Path, out: str | Path = "results", *, seeds: int | Sequence[int] | None = None,
          tasks: Sequence[str] | None = None, variants: Sequence[str] | None = None,
          variant_table: dict[str, Variant] | None = None) -> list[PlannedRun]:
-    """Every run of a suite (tasks x variants x seeds), each with its run directory and state; writes nothing."""
+    """Every run of a suite (tasks x variants x seeds), each with its run directory and state; writes nothing.
+
+    `seeds`: a count N (seeds 0..N-1) or a list of seeds; either way a seed's run id is the one the full count
+    gives it. Default: the suite's.
+    """
     from rlpd_cli import runner
 
     seeds = seeds if seeds is None or isinstance(seeds, int) else list(seeds)

@@ -95,9 +95,9 @@ def _csv(value: str | None) -> list[str] | None:
 
 
 # -- options shared by `run` and `ablate` -----------------------------------------------------------------
-SeedsOpt = Annotated[str | None, typer.Option("--seeds", help="Seeds, overriding the suite's: a count N (0..N-1), a "
-                                               "range A-B or a list a,b,c; --seeds 3-4 plans the same runs (same "
-                                               "run ids) as the seed-3 and seed-4 runs of --seeds 5.")]
+SeedsOpt = Annotated[str | None, typer.Option(
+    "--seeds", metavar="N|A-B|a,b", help="Seeds, overriding the suite's: a count N (0..N-1), a range A-B or a list "
+    "a,b,c; --seeds 3-4 plans the same runs (same run ids) as the seed-3 and seed-4 runs of --seeds 5.")]
 TasksOpt = Annotated[str | None, typer.Option("--tasks", help="Comma-separated subset of the suite's tasks.",
                                               autocompletion=_complete_tasks)]
 WorkersOpt = Annotated[int | None, typer.Option("--workers", help="Concurrent runs (default: CPU count).")]
