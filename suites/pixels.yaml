@@ -18,13 +18,16 @@
 # that time constant, and neither RLPD nor Online learns; UTD 5 gives 17.5k. On a GPU, use the preset's UTD 1
 # with the paper's budgets (suites/vd4rl.yaml) or raise budget.steps here.
 #
-# Seeds: 5. With 3 the comparison is within the noise at 3k env steps (P(RLPD > Online) 0.78 [0.33, 1.00]);
-# with 5 it is not (0.92 [0.68, 1.00]); at 4k Online has caught up (0.67 [0.20, 1.00], 3 Online seeds measured;
-# docs/results.md section 7c). --seeds 3 for a shorter look.
+# Seeds: 5 (docs/results.md section 7c, 5 seeds of each arm): RLPD is ahead of Online at 2k env steps (every seed;
+# P(RLPD > Online) 1.00) and probably at 3k (0.84 [0.52, 1.00]); at 4k Online has caught up (19.2 vs 19.1, P 0.52
+# [0.12, 0.88]) and BC is level with both (20.0), so the final-score verdict finds no clear difference; the report's
+# @50% column shows RLPD's head start. --seeds 3 for a shorter look; --seeds 3-4 runs seeds 3 and 4 only (same run
+# ids as in the full suite), to spread the seeds over sessions or machines.
 # Cost, measured 2026-12-15 on the 2-core Intel Xeon box, one worker pinned per core (docs/results.md section 7):
 # rlpd / online ~50 min per run (1.0-1.3 env steps/s: 5 batch-64 updates + one rendered step; 3-episode
 # evaluations at 0, 1k, 2k, 3k, 4k), bc ~12 min, peak RSS 1.6 GB per run: 15 runs, ~9.3 core-hours, ~4.7 h on
-# 2 workers (3 seeds: 9 runs, ~2.8 h). On the 2-core AMD EPYC (2026-12-17) rlpd / online took 70-95 min per run.
+# 2 workers (3 seeds: 9 runs, ~2.8 h). On the 2-core AMD EPYC (2026-12-17/18) rlpd / online took 70-95 min per run,
+# bc 12-13 min.
 name: pixels
 description: RLPD vs Online vs BC from 64x64 pixels on the embedded cartpole-swingup data (CPU-sized)
 seeds: 5
