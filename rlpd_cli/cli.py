@@ -200,12 +200,20 @@ def _execute(suite, runs, out: Path, **kw) -> None:
                       f"finish there: [bold]rlpd status {shlex.quote(str(out))}[/]")
     if not result.ok:
         failed = [r for s in ("failed", "diverged") for r in result.by_state.get(s, [])]
+        stopped = result.by_state.get("interrupted", [])
         for run in failed[:10]:
             status = run.run_dir.read_status()
             first = str(status.get("error") or "").strip().splitlines()
             console.print(f"[red]{status.get('state')}[/] {escape(run.label)}: {escape(first[-1] if first else '')}\n"
                           f"  details: {run.run_dir.path / 'status.json'}, {run.run_dir.worker_log}")
-        raise RlpdError(f"{len(failed)} run(s) did not finish",
+        if stopped:  # a signal reached the workers, not this launcher (e.g. `kill -INT <worker pid>`, preemption)
+            console.print(f"[yellow]{len(stopped)} run(s) interrupted[/] (a signal stopped their worker); they resume "
+                          f"from their last checkpoint. Resume with the same command:\n  {command}")
+            if not failed:
+                raise typer.Exit(130)
+        unfinished = sum(len(v) for k, v in result.by_state.items()
+                         if k not in ("done", runner.ELSEWHERE, "interrupted"))
+        raise RlpdError(f"{len(failed) or unfinished} run(s) did not finish",
                         hint="fix the cause and rerun the same command: finished runs are skipped")
 
 

@@ -235,6 +235,23 @@ def test_sigterm_to_a_background_launcher_stops_it_like_ctrl_c(tmp_path, minari_
         os.kill(status["pid"], 0)
 
 
+def test_a_signal_to_the_worker_alone_is_an_interruption_not_a_failure(tmp_path, minari_store):
+    """SIGINT to a worker (not to the launcher: `kill -INT <pid>` from status.json, a preempting scheduler) stops
+    that run at a checkpoint; the launcher says it was interrupted and how to resume, and exits 130."""
+    out = tmp_path / "out"
+    launcher = subprocess.Popen([sys.executable, "-m", "rlpd_cli", "run", str(tiny_suite(tmp_path, steps=1200)),
+                                 "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    victim = _wait_for(lambda: next((s for s in statuses(out).values()
+                                     if s.get("state") == "running" and s.get("step", 0) > 250), None))
+    os.kill(victim["pid"], signal.SIGINT)
+    output, _ = launcher.communicate(timeout=120)
+    assert launcher.returncode == 130, output
+    assert "1 run(s) interrupted" in output and "Resume with the same command" in output
+    assert "did not finish" not in output and "Traceback" not in output
+    (status,) = statuses(out).values()
+    assert status["state"] == "interrupted"
+
+
 def test_diverging_run_is_recorded_with_its_step(tmp_path, minari_store):
     out = tmp_path / "out"
     suite = tiny_suite(tmp_path, steps=400, task="{name: pointmaze-umaze, reward_scale: 1.0e+38}")
