@@ -66,16 +66,16 @@ def merge(record: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
     A seed's curve always comes from one run: a rerun that has not yet reached the record's last step for that
     seed leaves the record's rows as they are (and says so), instead of mixing two runs' evaluations in one curve.
     """
-    keep = [record]
+    kept, taken = record, []
     reach = record.groupby(["variant", "seed"])["step"].max().to_dict() if not record.empty else {}
     for (variant, seed), one in runs.groupby(["variant", "seed"]):
         if one["step"].max() >= reach.get((variant, seed), -1):
-            keep[0] = keep[0][(keep[0]["variant"] != variant) | (keep[0]["seed"] != seed)]
-            keep.append(one)
+            kept = kept[(kept["variant"] != variant) | (kept["seed"] != seed)]
+            taken.append(one)
         else:
             print(f"note: {variant} seed {seed} in the run dirs stops at step {one['step'].max()}, the record's "
                   f"reaches {reach[(variant, seed)]}: the record's rows are kept", file=sys.stderr)
-    parts = [k for k in keep if not k.empty]
+    parts = [k for k in (kept, *taken) if not k.empty]
     both = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=COLUMNS)
     return both.sort_values(["variant", "seed", "step"], key=_variant_order).reset_index(drop=True)
 

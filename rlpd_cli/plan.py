@@ -10,7 +10,7 @@ from typing import Any
 
 from rlpd_cli.errors import SuiteError
 from rlpd_cli.results import RunDir, run_dir_for
-from rlpd_cli.specs import RunSpec, Suite, resolve_agent, resolve_budget, split_variant
+from rlpd_cli.specs import RunSpec, Suite, resolve_agent, resolve_budget, seed_list, split_variant
 
 # A variant: agent field overrides, plus the ablation factor levels it stands for (empty for plain variants).
 Variant = tuple[dict[str, Any], dict[str, str]]
@@ -51,7 +51,7 @@ def plan_suite(
         raise SuiteError(f"--seeds {seeds}: need at least one seed")
     if isinstance(seeds, list) and (not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0):
         raise SuiteError(f"--seeds {seeds}: need a non-empty list of distinct seeds >= 0")
-    seed_list = suite.seed_list if seeds is None else list(range(seeds)) if isinstance(seeds, int) else list(seeds)
+    seeds_to_run = suite.seed_list if seeds is None else seed_list(seeds)
     runs = []
     for entry in entries:
         for name in chosen_variants:
@@ -59,7 +59,7 @@ def plan_suite(
             fields, label = split_variant(fields)
             agent = resolve_agent([suite.agent, entry.agent], fields, suite.overrides.agent)
             budget = resolve_budget(suite, entry, agent)
-            for seed in seed_list:
+            for seed in seeds_to_run:
                 spec = RunSpec(suite=suite.name, task=entry, variant=name, seed=seed, agent=agent,
                                budget=budget, factors=factors, logging=suite.logging, label=label)
                 runs.append(PlannedRun(spec, RunDir(run_dir_for(out, spec))))
@@ -71,21 +71,18 @@ def parse_seeds(text: str) -> int | list[int]:
     `--seeds 3-4` plans exactly the seed-3 and seed-4 runs that `--seeds 5` plans."""
     text = text.strip()
     hint = "write a count (--seeds 5 = seeds 0-4), a range (--seeds 3-4) or a list (--seeds 1,2,7)"
-    try:
-        if re.fullmatch(r"\d+", text):
-            return int(text)
-        if m := re.fullmatch(r"(\d+)\s*-\s*(\d+)", text):
-            lo, hi = int(m[1]), int(m[2])
-            if lo > hi:
-                raise SuiteError(f"--seeds {text}: the range is empty ({lo} > {hi})", hint=hint)
-            return list(range(lo, hi + 1))
-        if re.fullmatch(r"\d+(\s*,\s*\d+)+,?", text):
-            seeds = [int(v) for v in text.split(",") if v.strip()]
-            if len(set(seeds)) != len(seeds):
-                raise SuiteError(f"--seeds {text}: a seed is listed twice", hint=hint)
-            return seeds
-    except ValueError:
-        pass
+    if re.fullmatch(r"\d+", text):
+        return int(text)
+    if m := re.fullmatch(r"(\d+)\s*-\s*(\d+)", text):
+        lo, hi = int(m[1]), int(m[2])
+        if lo > hi:
+            raise SuiteError(f"--seeds {text}: the range is empty ({lo} > {hi})", hint=hint)
+        return list(range(lo, hi + 1))
+    if re.fullmatch(r"\d+(\s*,\s*\d+)+,?", text):
+        seeds = [int(v) for v in text.split(",") if v.strip()]
+        if len(set(seeds)) != len(seeds):
+            raise SuiteError(f"--seeds {text}: a seed is listed twice", hint=hint)
+        return seeds
     raise SuiteError(f"--seeds {text!r}: not a seed count, range or list", hint=hint)
 
 

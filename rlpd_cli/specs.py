@@ -348,7 +348,12 @@ class Suite(_Model):
 
     @property
     def seed_list(self) -> list[int]:
-        return list(range(self.seeds)) if isinstance(self.seeds, int) else list(self.seeds)
+        return seed_list(self.seeds)
+
+
+def seed_list(seeds: int | list[int]) -> list[int]:
+    """A seed count N (seeds 0..N-1) or an explicit list of seeds, as the list of seeds."""
+    return list(range(seeds)) if isinstance(seeds, int) else list(seeds)
 
 
 class RunSpec(_Model):

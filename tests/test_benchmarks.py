@@ -112,8 +112,9 @@ def test_pixel_q_bound_curve_is_what_our_critic_reaches_and_does_not_beat():
 
 def test_pixel_seeds_merges_run_dirs_over_the_record_and_uses_the_reports_estimators(tmp_path):
     """benchmarks/pixel_seeds.py: a run dir's evaluations replace the record's rows of its variant and seed once it
-    has evaluated as far (a shorter rerun leaves them; new seeds are added), runs are counted as `rlpd report` counts them (in-progress in; diverged runs and other
-    tasks out), and the table's IQM / P(RLPD > Online) are rlpd_cli.report.stats' on those scores."""
+    has evaluated as far (a shorter rerun leaves them; new seeds are added), runs are counted as `rlpd report`
+    counts them (in-progress in; diverged runs and other tasks out), and the table's IQM / P(RLPD > Online) are
+    rlpd_cli.report.stats' on those scores."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import pandas as pd
     from pixel_seeds import COLUMNS, merge, run_rows, table
