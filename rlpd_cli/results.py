@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any, Literal
 
-from rlpd_cli.specs import RunSpec
+from rlpd_cli.specs import RunSpec, with_legacy_values
 
 RUN_JSON = "run.json"
 STATUS_JSON = "status.json"
@@ -68,6 +68,8 @@ class RunDir:
     def read_spec(self) -> RunSpec:
         data = json.loads((self.path / RUN_JSON).read_text())
         data.pop("run_id", None)
+        if isinstance(data.get("agent"), dict):  # written before a field whose default changed: its old value
+            data["agent"] = with_legacy_values("agent", data["agent"])
         return RunSpec(**data)
 
     def read_spec_dict(self) -> dict[str, Any]:

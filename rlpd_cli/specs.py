@@ -54,10 +54,12 @@ ALGO_PRESETS: dict[str, dict[str, Any]] = {
             "critic_layer_norm": False, "utd": 1, "backup_entropy": True},
     # The paper's "prior SoTA" (Fig. 1): IQL + fine-tuning (Kostrikov, Nair, Levine 2022), a twin-Q critic
     # without LayerNorm, one update per step, offline data kept in the replay buffer (rlpd_cli/agents/iql.py).
+    # kernel_init: he_normal for IQL and BC, whose reference (the official IQL code) initialises with
+    # orthogonal(√2), of the same per-entry variance; xavier_uniform is the official RLPD code's (networks.py).
     "iql_finetune": {"buffer": "initialize", "ensemble_size": 2, "num_min_qs": 2, "critic_layer_norm": False,
-                     "utd": 1},
+                     "utd": 1, "kernel_init": "he_normal"},
     # Behaviour cloning: IQL's Gaussian policy by maximum likelihood on the offline data (agents/bc.py).
-    "bc": {"buffer": "initialize", "utd": 1},
+    "bc": {"buffer": "initialize", "utd": 1, "kernel_init": "he_normal"},
 }
 
 # IQL's per-domain hyperparameters, applied when algo is iql_finetune and `preset` names the domain.
@@ -86,6 +88,19 @@ HASH_OMIT_AT_DEFAULT: dict[str, tuple[str, ...]] = {
     "budget": ("pretrain_steps", "pretrain_eval_every"),
     "task": ("pixels",),
 }
+# Fields that came with a changed default (issue 24: the official init and decay mask). Every run made before
+# they existed behaved as the value given here, not as the new default. At that value a field is left out of
+# the run id, so asking for the old behaviour (`kernel_init: he_normal`) plans the old run ids and finds their
+# finished runs; at any other value, the new default included, it is hashed, so a run made with the old init is
+# never skipped as done for the new one. A run.json written before the field existed reads with this value.
+LEGACY_VALUES: dict[str, dict[str, Any]] = {
+    "agent": {"kernel_init": "he_normal", "weight_decay_mask": "kernels"},
+}
+
+
+def with_legacy_values(section: str, dumped: dict[str, Any]) -> dict[str, Any]:
+    """`dumped` (a run.json section) with the LEGACY_VALUES of the fields it predates filled in."""
+    return {**LEGACY_VALUES.get(section, {}), **dumped}
 
 
 class _Model(BaseModel):
@@ -113,10 +128,17 @@ class AgentConfig(_Model):
     critic_dropout: float = Field(0.0, ge=0.0, lt=1.0, description=(
         "DroQ-style dropout rate in the critic (paper Fig. 9); 0 disables it."))
     critic_weight_decay: float = Field(0.0, ge=0.0, le=1.0, description=(
-        "AdamW weight decay on critic kernels, biases and norms excluded (paper Fig. 9 uses 0.01)."))
+        "AdamW weight decay of the critic, on the leaves weight_decay_mask names (paper Fig. 9 uses 0.01)."))
+    weight_decay_mask: Literal["official", "kernels"] = Field("official", description=(
+        "Critic leaves critic_weight_decay decays. official (the reference's decay_mask_fn): all but biases, "
+        "LayerNorm scales included; kernels: Dense kernels only (rlpd before 2026-12)."))
     backup_entropy: bool = Field(True, description="Add -gamma * alpha * log pi(a'|s') to the TD target.")
     num_layers: int = Field(2, ge=1, le=8, description="Hidden layers in actor and critic MLPs (paper: 2 or 3).")
     hidden_dim: int = Field(256, ge=1, le=4096, description="Units per hidden layer.")
+    kernel_init: Literal["xavier_uniform", "he_normal"] = Field("xavier_uniform", description=(
+        "Init of every Dense kernel (actor, critic, value, pixel latent). xavier_uniform: the official RLPD "
+        "code's; he_normal: truncated N(0, 2/fan_in), rlpd before 2026-12, kept by iql_finetune and bc "
+        "(closer to the official IQL's orthogonal(sqrt 2)). Conv kernels are xavier_uniform either way."))
 
     # Design choice 1: symmetric sampling.
     buffer: Literal["symmetric", "initialize"] = Field("symmetric", description=(
@@ -387,10 +409,14 @@ class RunSpec(_Model):
 
 
 def hashed_fields(section: str, dumped: dict[str, Any]) -> dict[str, Any]:
-    """`dumped` (an AgentConfig / Budget / TaskEntry model_dump) without the HASH_OMIT_AT_DEFAULT fields at their default."""
+    """`dumped` (an AgentConfig / Budget / TaskEntry model_dump) without the HASH_OMIT_AT_DEFAULT fields at their
+    default and the LEGACY_VALUES fields at their legacy value."""
     model = {"agent": AgentConfig, "budget": Budget, "task": TaskEntry}[section]
     omit = {name for name in HASH_OMIT_AT_DEFAULT[section]
             if name in dumped and dumped[name] == model.model_fields[name].default}
+    omit |= {name for name, value in LEGACY_VALUES.get(section, {}).items() if dumped.get(name, value) == value}
+    if section == "agent" and not dumped.get("critic_weight_decay"):
+        omit.add("weight_decay_mask")  # it changes nothing without weight decay: IQL, BC, most runs
     omit |= set(getattr(model, "UNHASHED", ()))  # output-only fields (videos): never in the run id
     return {k: v for k, v in dumped.items() if k not in omit}
 

@@ -232,16 +232,87 @@ def test_utd3_applies_polyak_after_every_critic_step():
 REGULARISED = TINY.model_copy(update={"critic_dropout": 0.1, "critic_weight_decay": 0.01})
 
 
-def test_critic_weight_decay_mask_excludes_biases_and_layernorm():
-    params = create_agent(REGULARISED, OBS, ACT, seed=0).critic.params
-    flat = jax.tree_util.tree_flatten_with_path(sac.weight_decay_mask(params))[0]
-    by_name = {jax.tree_util.keystr(path): bool(v) for path, v in flat}
+def _kernels(params) -> dict[str, np.ndarray]:
+    return {jax.tree_util.keystr(p): np.asarray(w) for p, w in jax.tree_util.tree_flatten_with_path(params)[0]
+            if jax.tree_util.keystr(p).endswith("['kernel']")}
+
+
+def test_default_init_is_the_officials_xavier_uniform_in_every_dense():
+    """Issue 24, on Hopper's shapes (obs 17, act 6, 2 × 256): U(±√(6/(fan_in+fan_out))) in every Dense of actor
+    and critic (ensemble members initialised apart), as the reference's default_init; the old he_normal is
+    3.5-4× wider in the first layer and saturates an untrained actor's tanh."""
+    obs_dim, act_dim = 17, 6
+    stats = {}
+    for init in ("xavier_uniform", "he_normal"):
+        agent = create_agent(AgentConfig(kernel_init=init, ensemble_size=2, utd=1), obs_dim, act_dim, seed=0)
+        kernels = {**{f"actor{k}": w for k, w in _kernels(agent.actor.params).items()},
+                   **{f"critic{k}": w for k, w in _kernels(agent.critic.params).items()}}
+        assert len(kernels) == 4 + 3  # actor: 2 hidden + mean + log_std; critic: 2 hidden + head
+        for name, w in kernels.items():
+            fan_in, fan_out = w.shape[-2:]
+            if init == "xavier_uniform":
+                bound = np.sqrt(6.0 / (fan_in + fan_out))
+                assert np.abs(w).max() <= bound and np.abs(w).max() > 0.97 * bound, name
+                assert w.std() == pytest.approx(bound / np.sqrt(3.0), rel=0.06), name
+            else:
+                assert w.std() == pytest.approx(np.sqrt(2.0 / fan_in), rel=0.06), name
+            if w.ndim == 3:  # [E, in, out]: the members differ
+                assert not np.allclose(w[0], w[1])
+        obs = np.random.default_rng(0).normal(size=(10_000, obs_dim)).astype(np.float32)
+        stats[init] = (kernels["actor['MLP_0']['Dense_0']['kernel']"].std(),
+                       float(np.mean(np.abs(eval_actions(agent, obs)) > 0.99)))
+    assert stats["he_normal"][0] / stats["xavier_uniform"][0] == pytest.approx(4.0, rel=0.05)
+    assert stats["xavier_uniform"][1] == 0.0 and stats["he_normal"][1] > 0.05  # measured 0 % vs 8.1 %
+
+
+def test_pixel_latent_dense_is_xavier_and_the_old_setting_keeps_flaxs_default():
+    for init, std in (("xavier_uniform", np.sqrt(2.0 / (2304 + 50))), ("he_normal", np.sqrt(1.0 / 2304))):
+        config = AgentConfig(kernel_init=init, ensemble_size=2, utd=1, encoder="d4pg", hidden_dim=16)
+        agent = create_agent(config, (64, 64, 3), 1, seed=0)
+        for params in (agent.critic.params, agent.actor.params):
+            w = np.asarray(params["head"]["Dense_0"]["kernel"])
+            assert w.shape == (2304, 50) and w.std() == pytest.approx(std, rel=0.03)
+
+
+def _mask_by_name(config: AgentConfig) -> dict[str, bool]:
+    params = create_agent(config, OBS, ACT, seed=0).critic.params
+    flat = jax.tree_util.tree_flatten_with_path(sac.weight_decay_mask(params, config.weight_decay_mask))[0]
+    return {jax.tree_util.keystr(path): bool(v) for path, v in flat}
+
+
+def test_critic_weight_decay_mask_is_the_officials_all_but_biases():
+    by_name = _mask_by_name(REGULARISED)
+    assert REGULARISED.weight_decay_mask == "official"
+    biases = [k for k in by_name if k.endswith("['bias']")]  # Dense and LayerNorm biases
     kernels = [k for k in by_name if k.endswith("['kernel']")]
-    assert len(kernels) == TINY.num_layers + 1  # hidden layers + head, stacked over the ensemble
-    assert all(by_name[k] for k in kernels)
-    assert all(not v for k, v in by_name.items() if k not in kernels)
-    assert any("LayerNorm" in k and "scale" in k for k in by_name)  # the LN scales are there, unmasked
-    assert any(k.endswith("['bias']") for k in by_name)
+    scales = [k for k in by_name if "LayerNorm" in k and k.endswith("['scale']")]
+    assert len(kernels) == TINY.num_layers + 1 and len(scales) == TINY.num_layers  # stacked over the ensemble
+    assert len(biases) == len(kernels) + len(scales) and set(biases + kernels + scales) == set(by_name)
+    assert all(by_name[k] for k in kernels + scales)  # the reference's decay_mask_fn: path[-1] != "bias"
+    assert not any(by_name[k] for k in biases)
+
+
+def test_critic_weight_decay_mask_kernels_only_is_the_old_choice():
+    by_name = _mask_by_name(REGULARISED.model_copy(update={"weight_decay_mask": "kernels"}))
+    kernels = [k for k in by_name if k.endswith("['kernel']")]
+    assert len(kernels) == TINY.num_layers + 1 and all(by_name[k] for k in kernels)
+    assert not any(v for k, v in by_name.items() if k not in kernels)  # LayerNorm scales not decayed
+    assert any("LayerNorm" in k and "scale" in k for k in by_name)
+
+
+def test_weight_decay_mask_decides_which_leaves_shrink():
+    """One AdamW step with zero gradients: only decayed leaves move (by lr·wd·θ)."""
+    for which, scale_moves in (("official", True), ("kernels", False)):
+        config = REGULARISED.model_copy(update={"weight_decay_mask": which})
+        params = create_agent(config, OBS, ACT, seed=0).critic.params
+        params = jax.tree.map(lambda p: p + 1.0, params)  # LayerNorm scales start at 1, biases at 0: make all ≠ 0
+        tx = sac.networks(config, ACT).critic_tx
+        updates, _ = tx.update(jax.tree.map(jnp.zeros_like, params), tx.init(params), params)
+        flat = {jax.tree_util.keystr(p): np.abs(np.asarray(u)).max()
+                for p, u in jax.tree_util.tree_flatten_with_path(updates)[0]}
+        assert all(v > 0 for k, v in flat.items() if k.endswith("['kernel']"))
+        assert all(v == 0 for k, v in flat.items() if k.endswith("['bias']"))
+        assert all((v > 0) == scale_moves for k, v in flat.items() if k.endswith("['scale']"))
 
 
 def test_dropout_and_weight_decay_config_trains():

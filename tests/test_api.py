@@ -55,12 +55,12 @@ def test_api_runs_a_suite_loads_results_and_survives_a_tracker_that_cannot_impor
 
 
 def test_trackers_and_video_settings_keep_existing_run_ids():
-    # Computed with the code before trackers and videos existed (commit eeb221f).
-    base = RunSpec(suite="s", task=TaskEntry(name="pointmaze-umaze"), variant="rlpd", seed=0, agent=AgentConfig(),
+    # Computed with the code before trackers and videos existed (commit eeb221f), with the init of then.
+    base = RunSpec(suite="s", task=TaskEntry(name="pointmaze-umaze"), variant="rlpd", seed=0, agent=AgentConfig(kernel_init="he_normal"),
                    budget=Budget())
     assert base.run_id == "20706bd4569f"
     other = RunSpec(suite="s", task=TaskEntry(name="hopper-medium", reward_scale=2.0), variant="v", seed=3,
-                    agent=AgentConfig(utd=5, hidden_dim=64), budget=Budget(steps=1000, eval_every=100))
+                    agent=AgentConfig(utd=5, hidden_dim=64, kernel_init="he_normal"), budget=Budget(steps=1000, eval_every=100))
     assert other.run_id == "f67230f50dbd"
     extras = other.model_copy(update={"budget": Budget(steps=1000, eval_every=100, video_every=100),
                                       "logging": LoggingConfig(trackers=["wandb", "tensorboard"])})

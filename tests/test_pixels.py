@@ -291,10 +291,10 @@ def test_existing_run_ids_are_unchanged_by_the_pixel_fields():
 
     # Computed before `encoder` and `pixels` existed (commit eeb221f).
     spec = RunSpec(suite="x", task=TaskEntry(name="halfcheetah-medium"), variant="rlpd", seed=0,
-                   agent=AgentConfig(), budget=Budget())
+                   agent=AgentConfig(kernel_init="he_normal"), budget=Budget())
     assert spec.run_id == "2dc383cdecde"
     custom = RunSpec(suite="x", task=TaskEntry(name="c", env="Pendulum-v1", dataset="/tmp/x.hdf5"), variant="v",
-                     seed=3, agent=AgentConfig(utd=1, ensemble_size=2, preset="locomotion"),
+                     seed=3, agent=AgentConfig(utd=1, ensemble_size=2, preset="locomotion", kernel_init="he_normal"),
                      budget=Budget(steps=1000))
     assert custom.run_id == "b026cb421d36"
     pixel = RunSpec(suite="x", task=TaskEntry(name="c", env="dmc:cartpole-swingup", pixels=True), variant="v",

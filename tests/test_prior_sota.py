@@ -229,11 +229,11 @@ def test_bc_reaches_the_behaviour_policy_score_on_a_generated_dataset(tmp_path, 
 def test_run_ids_of_existing_configs_are_unchanged():
     """Ids computed on main before issue 11 added AgentConfig/Budget fields (finished runs must not rerun)."""
     plain = RunSpec(suite="x", task=TaskEntry(name="pointmaze-medium"), variant="rlpd", seed=3,
-                    agent=AgentConfig(), budget=Budget())
+                    agent=AgentConfig(kernel_init="he_normal"), budget=Budget())
     assert plain.run_id == "a8643fbbd21b"
     sacfd = RunSpec(suite="q", task=TaskEntry(name="pointmaze-medium", reward_scale=2.0), variant="sacfd", seed=0,
                     agent=AgentConfig(algo="sacfd", buffer="initialize", ensemble_size=2, num_min_qs=2,
-                                      critic_layer_norm=False, utd=1, hidden_dim=64),
+                                      critic_layer_norm=False, utd=1, hidden_dim=64, kernel_init="he_normal"),
                     budget=Budget(steps=6000, start_training=1000, eval_every=500, eval_episodes=10,
                                   log_every=250, checkpoint_every=2000))
     assert sacfd.run_id == "d2cf2173b7f4"

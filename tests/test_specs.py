@@ -133,6 +133,47 @@ def test_run_id_is_stable_and_changes_with_config(tmp_path):
     assert again.run_id == spec.run_id
 
 
+def test_the_official_init_is_a_new_config_and_the_old_init_keeps_its_run_ids(tmp_path):
+    """Issue 24: xavier_uniform / the official decay mask by default; a run made with the old init is not
+    "done" for the new one, and asking for the old init finds the old runs again."""
+    import json
+
+    from rlpd_cli.results import RunDir
+    from rlpd_cli.specs import Budget, TaskEntry
+
+    assert (AgentConfig().kernel_init, AgentConfig().weight_decay_mask) == ("xavier_uniform", "official")
+    # IQL and BC keep the init their reference's orthogonal(sqrt 2) is closest to, and their run ids
+    for algo in ("iql_finetune", "bc"):
+        assert resolve_agent([{"algo": algo}]).kernel_init == "he_normal"
+    spec = RunSpec(suite="s", task=TaskEntry(name="pointmaze-umaze"), variant="rlpd", seed=0,
+                   agent=AgentConfig(), budget=Budget())
+    old = spec.model_copy(update={"agent": AgentConfig(kernel_init="he_normal")})
+    assert spec.run_id == "51bd3a5e003b" and old.run_id == "20706bd4569f"  # the latter: pinned before issue 24
+    # the mask is in the id only where it acts: with weight decay
+    decayed = AgentConfig(kernel_init="he_normal", critic_weight_decay=0.01)
+    assert (RunSpec(**{**old.model_dump(), "agent": decayed.model_copy(update={"weight_decay_mask": "kernels"})}).run_id
+            != RunSpec(**{**old.model_dump(), "agent": decayed}).run_id)
+    assert old.model_copy(update={"agent": AgentConfig(kernel_init="he_normal", weight_decay_mask="kernels")}).run_id \
+        == old.run_id
+
+    # A finished run dir written before the fields existed: its run.json has neither.
+    suite = load_suite(write(tmp_path, GOOD))
+    planned = plan_suite(suite, tmp_path / "out")[0]
+    legacy = planned.spec.model_copy(update={"agent": planned.spec.agent.model_copy(
+        update={"kernel_init": "he_normal"})})
+    run_dir = tmp_path / "out" / "legacy" / f"seed_0-{legacy.run_id}"
+    dumped = legacy.model_dump(mode="json")
+    for field in ("kernel_init", "weight_decay_mask"):
+        del dumped["agent"][field]
+    run_dir.mkdir(parents=True)
+    (run_dir / "run.json").write_text(json.dumps({"run_id": legacy.run_id, **dumped}))
+    read = RunDir(run_dir).read_spec()
+    assert (read.agent.kernel_init, read.agent.weight_decay_mask) == ("he_normal", "kernels")
+    assert read.run_id == legacy.run_id != planned.spec.run_id  # the new default plans a new run
+    again = plan_suite(load_suite(write(tmp_path, GOOD), ["agent.kernel_init=he_normal"]), tmp_path / "out")[0]
+    assert again.spec.run_id == legacy.run_id  # the old init, asked for, plans the old run
+
+
 def test_plan_filters_and_errors(tmp_path):
     suite = load_suite(write(tmp_path, GOOD))
     runs = plan_suite(suite, tmp_path, seeds=3, variants=["online"])

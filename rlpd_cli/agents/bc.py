@@ -32,7 +32,7 @@ import optax
 from flax import struct
 
 from rlpd_cli.agents import encoders
-from rlpd_cli.agents.networks import GaussianPolicy, gaussian_log_prob, sample_gaussian_in_box
+from rlpd_cli.agents.networks import DEFAULT_KERNEL_INIT, GaussianPolicy, gaussian_log_prob, sample_gaussian_in_box
 from rlpd_cli.agents.sac import Batch, Params, TrainState, _as_batch, obs_shape
 from rlpd_cli.specs import AgentConfig
 
@@ -52,19 +52,23 @@ class BCPolicy(nn.Module):
     act_dim: int
     hidden_dims: tuple[int, ...]
     encoder: nn.Module | None = None
+    kernel_init: str = DEFAULT_KERNEL_INIT
 
     @nn.compact
     def __call__(self, observations: jax.Array) -> tuple[jax.Array, jax.Array]:
         features = observations if self.encoder is None else self.encoder(observations)
-        return GaussianPolicy(self.act_dim, self.hidden_dims, name="policy")(features)
+        return GaussianPolicy(self.act_dim, self.hidden_dims, kernel_init=self.kernel_init, name="policy")(features)
 
 
 class PixelEncoder(nn.Module):
     """uint8 [..., H, W, C] -> tanh(LN(Dense50(D4PG trunk))): the RLPD pixel critic's encoder, for BC."""
 
+    kernel_init: str = DEFAULT_KERNEL_INIT
+
     @nn.compact
     def __call__(self, observations: jax.Array) -> jax.Array:
-        return encoders.LatentHead(name="head")(encoders.D4PGTrunk(name="trunk")(observations))
+        features = encoders.D4PGTrunk(name="trunk")(observations)
+        return encoders.LatentHead(kernel_init=self.kernel_init, name="head")(features)
 
 
 def encoder_for(config: AgentConfig) -> nn.Module | None:
@@ -72,7 +76,7 @@ def encoder_for(config: AgentConfig) -> nn.Module | None:
     if config.encoder == "none":
         return None
     if config.encoder == "d4pg":
-        return PixelEncoder()
+        return PixelEncoder(config.kernel_init)
     raise ValueError(f"unknown encoder {config.encoder!r}")
 
 
@@ -85,7 +89,7 @@ class Nets:
 @functools.cache
 def networks(config: AgentConfig, act_dim: int) -> Nets:
     hidden = (config.hidden_dim,) * config.num_layers
-    return Nets(actor=BCPolicy(act_dim, hidden, encoder_for(config)), actor_tx=optax.adam(config.actor_lr))
+    return Nets(actor=BCPolicy(act_dim, hidden, encoder_for(config), config.kernel_init), actor_tx=optax.adam(config.actor_lr))
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))

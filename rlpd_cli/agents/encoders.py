@@ -30,7 +30,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from rlpd_cli.agents.networks import CriticEnsemble, TanhNormalPolicy
+from rlpd_cli.agents.networks import DEFAULT_KERNEL_INIT, KERNEL_INITS, CriticEnsemble, TanhNormalPolicy
 
 Params = Any
 
@@ -38,8 +38,12 @@ TRUNK_FEATURES = (32, 64, 128, 256)
 LATENT_DIM = 50
 SHIFT = 4
 
-# D4PG / the reference: xavier-uniform conv kernels (no orthogonal init: see networks.default_init).
+# D4PG / the reference: xavier-uniform conv kernels, whatever AgentConfig.kernel_init says (they always were).
 conv_init = nn.initializers.xavier_uniform()
+# The latent Dense(50) by AgentConfig.kernel_init: xavier-uniform as the reference's PixelMultiplexer; under
+# the pre-issue-24 setting ("he_normal") it keeps flax's default (lecun_normal), which it had then, so that
+# setting rebuilds every old agent's parameters exactly.
+LATENT_INITS = {"xavier_uniform": KERNEL_INITS["xavier_uniform"], "he_normal": nn.linear.default_kernel_init}
 
 
 # NHWC images, HWIO kernels: the layout XLA:CPU runs as a library (Eigen) convolution.
@@ -120,10 +124,12 @@ class LatentHead(nn.Module):
     """Dense(50) → LayerNorm → tanh: the low-dimensional state the MLPs see."""
 
     latent_dim: int = LATENT_DIM
+    kernel_init: str = DEFAULT_KERNEL_INIT
 
     @nn.compact
     def __call__(self, features: jax.Array) -> jax.Array:
-        return jnp.tanh(nn.LayerNorm()(nn.Dense(self.latent_dim)(features)))
+        dense = nn.Dense(self.latent_dim, kernel_init=LATENT_INITS[self.kernel_init])
+        return jnp.tanh(nn.LayerNorm()(dense(features)))
 
 
 class PixelCriticEnsemble(nn.Module):
@@ -133,12 +139,13 @@ class PixelCriticEnsemble(nn.Module):
     hidden_dims: Sequence[int]
     layer_norm: bool = False
     dropout_rate: float = 0.0
+    kernel_init: str = DEFAULT_KERNEL_INIT
 
     @nn.compact
     def __call__(self, observations: jax.Array, actions: jax.Array, training: bool = False) -> jax.Array:
-        z = LatentHead(name="head")(D4PGTrunk(name="trunk")(observations))
-        return CriticEnsemble(self.num, self.hidden_dims, self.layer_norm, self.dropout_rate, name="critic")(
-            z, actions, training)
+        z = LatentHead(kernel_init=self.kernel_init, name="head")(D4PGTrunk(name="trunk")(observations))
+        return CriticEnsemble(self.num, self.hidden_dims, self.layer_norm, self.dropout_rate, self.kernel_init,
+                              name="critic")(z, actions, training)
 
 
 class PixelTanhNormalPolicy(nn.Module):
@@ -146,21 +153,26 @@ class PixelTanhNormalPolicy(nn.Module):
 
     act_dim: int
     hidden_dims: Sequence[int]
+    kernel_init: str = DEFAULT_KERNEL_INIT
 
     @nn.compact
     def __call__(self, observations: jax.Array) -> tuple[jax.Array, jax.Array]:
         features = jax.lax.stop_gradient(D4PGTrunk(name="trunk")(observations))
-        return TanhNormalPolicy(self.act_dim, self.hidden_dims, name="policy")(LatentHead(name="head")(features))
+        latent = LatentHead(kernel_init=self.kernel_init, name="head")(features)
+        return TanhNormalPolicy(self.act_dim, self.hidden_dims, self.kernel_init, name="policy")(latent)
 
 
 def build(encoder: str, act_dim: int, num: int, num_min_qs: int, hidden: Sequence[int],
           critic_kwargs: dict[str, Any]) -> tuple[nn.Module, nn.Module, nn.Module]:
-    """(actor, critic with E members, critic with Z members) for `encoder` ('none' = the state networks)."""
+    """(actor, critic with E members, critic with Z members) for `encoder` ('none' = the state networks).
+
+    critic_kwargs: hidden_dims, layer_norm, dropout_rate, kernel_init; the actor takes the same kernel_init."""
+    kernel_init = critic_kwargs.get("kernel_init", DEFAULT_KERNEL_INIT)
     if encoder == "none":
-        return (TanhNormalPolicy(act_dim, hidden), CriticEnsemble(num, **critic_kwargs),
+        return (TanhNormalPolicy(act_dim, hidden, kernel_init), CriticEnsemble(num, **critic_kwargs),
                 CriticEnsemble(num_min_qs, **critic_kwargs))
     if encoder == "d4pg":
-        return (PixelTanhNormalPolicy(act_dim, hidden), PixelCriticEnsemble(num, **critic_kwargs),
+        return (PixelTanhNormalPolicy(act_dim, hidden, kernel_init), PixelCriticEnsemble(num, **critic_kwargs),
                 PixelCriticEnsemble(num_min_qs, **critic_kwargs))
     raise ValueError(f"unknown encoder {encoder!r}")
 

@@ -62,9 +62,9 @@ def networks(config: AgentConfig, act_dim: int) -> Nets:
     if config.actor_lr_cosine_steps > 0:
         actor_lr = optax.cosine_decay_schedule(config.actor_lr, config.actor_lr_cosine_steps)
     return Nets(
-        actor=GaussianPolicy(act_dim, hidden, config.actor_dropout),
-        critic=CriticEnsemble(config.ensemble_size, hidden, config.critic_layer_norm),
-        value=ValueNet(hidden, config.critic_layer_norm),
+        actor=GaussianPolicy(act_dim, hidden, config.actor_dropout, config.kernel_init),
+        critic=CriticEnsemble(config.ensemble_size, hidden, config.critic_layer_norm, kernel_init=config.kernel_init),
+        value=ValueNet(hidden, config.critic_layer_norm, config.kernel_init),
         actor_tx=optax.adam(actor_lr),
         critic_tx=optax.adam(config.critic_lr),
         value_tx=optax.adam(config.value_lr),

@@ -12,10 +12,19 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-# The reference uses orthogonal(√2) kernels. On this 2-core CPU, a jitted init with two batched
-# orthogonal inits (two LAPACK QRs that XLA runs concurrently) deadlocks (it completes under `taskset -c 0`),
-# so we use He initialisation, the same per-entry variance 2/fan_in for square layers, with no QR.
-default_init = nn.initializers.variance_scaling(2.0, "fan_in", "truncated_normal")
+# Dense kernel initialisers by AgentConfig.kernel_init. "xavier_uniform" is the official RLPD code's
+# (rlpd/networks/mlp.py `default_init`, used by every Dense of actor, critic and the pixel latent):
+# U(±√(6/(fan_in + fan_out))). "he_normal" is what rlpd used before issue 24: truncated N(0, 2/fan_in),
+# 3.5-4× the official first-layer std on locomotion shapes, which saturates an untrained actor's tanh
+# (7.7 % of actions with |tanh μ| > 0.99 against 0 %) and slowed SAC on Hopper (docs/results.md, §6b).
+# IQL and BC keep he_normal (their algo presets): their reference, the official IQL code, uses
+# orthogonal(√2), whose per-entry variance He matches; an orthogonal init is not offered because two
+# batched QRs in one jitted init deadlock XLA on a 2-core CPU (it completes under `taskset -c 0`).
+KERNEL_INITS = {
+    "xavier_uniform": nn.initializers.xavier_uniform(),
+    "he_normal": nn.initializers.variance_scaling(2.0, "fan_in", "truncated_normal"),
+}
+DEFAULT_KERNEL_INIT = "xavier_uniform"
 
 LOG_STD_MIN = -20.0  # reference Normal(log_std_min=-20, log_std_max=2), clipped
 LOG_STD_MAX = 2.0
@@ -27,11 +36,12 @@ class MLP(nn.Module):
     hidden_dims: Sequence[int]
     layer_norm: bool = False
     dropout_rate: float = 0.0
+    kernel_init: str = DEFAULT_KERNEL_INIT  # a key of KERNEL_INITS
 
     @nn.compact
     def __call__(self, x: jax.Array, training: bool = False) -> jax.Array:
         for size in self.hidden_dims:
-            x = nn.Dense(size, kernel_init=default_init)(x)
+            x = nn.Dense(size, kernel_init=KERNEL_INITS[self.kernel_init])(x)
             if self.dropout_rate > 0:
                 # DroQ (Hiraoka et al. 2022): dropout before LayerNorm, active whenever the critic trains.
                 x = nn.Dropout(rate=self.dropout_rate)(x, deterministic=not training)
@@ -47,12 +57,13 @@ class Critic(nn.Module):
     hidden_dims: Sequence[int]
     layer_norm: bool = False
     dropout_rate: float = 0.0
+    kernel_init: str = DEFAULT_KERNEL_INIT
 
     @nn.compact
     def __call__(self, observations: jax.Array, actions: jax.Array, training: bool = False) -> jax.Array:
         x = jnp.concatenate([observations, actions], axis=-1)
-        x = MLP(self.hidden_dims, self.layer_norm, self.dropout_rate)(x, training)
-        return nn.Dense(1, kernel_init=default_init)(x)[..., 0]
+        x = MLP(self.hidden_dims, self.layer_norm, self.dropout_rate, self.kernel_init)(x, training)
+        return nn.Dense(1, kernel_init=KERNEL_INITS[self.kernel_init])(x)[..., 0]
 
 
 class CriticEnsemble(nn.Module):
@@ -65,6 +76,7 @@ class CriticEnsemble(nn.Module):
     hidden_dims: Sequence[int]
     layer_norm: bool = False
     dropout_rate: float = 0.0
+    kernel_init: str = DEFAULT_KERNEL_INIT
 
     @nn.compact
     def __call__(self, observations: jax.Array, actions: jax.Array, training: bool = False) -> jax.Array:
@@ -76,7 +88,7 @@ class CriticEnsemble(nn.Module):
             out_axes=0,
             axis_size=self.num,
         )
-        return ensemble(self.hidden_dims, self.layer_norm, self.dropout_rate, name="critic")(
+        return ensemble(self.hidden_dims, self.layer_norm, self.dropout_rate, self.kernel_init, name="critic")(
             observations, actions, training)
 
 
@@ -85,12 +97,14 @@ class TanhNormalPolicy(nn.Module):
 
     act_dim: int
     hidden_dims: Sequence[int]
+    kernel_init: str = DEFAULT_KERNEL_INIT
 
     @nn.compact
     def __call__(self, observations: jax.Array) -> tuple[jax.Array, jax.Array]:
-        x = MLP(self.hidden_dims)(observations)
-        mean = nn.Dense(self.act_dim, kernel_init=default_init, name="mean")(x)
-        log_std = nn.Dense(self.act_dim, kernel_init=default_init, name="log_std")(x)
+        x = MLP(self.hidden_dims, kernel_init=self.kernel_init)(observations)
+        init = KERNEL_INITS[self.kernel_init]
+        mean = nn.Dense(self.act_dim, kernel_init=init, name="mean")(x)
+        log_std = nn.Dense(self.act_dim, kernel_init=init, name="log_std")(x)
         return mean, jnp.clip(log_std, LOG_STD_MIN, LOG_STD_MAX)
 
 
@@ -133,11 +147,12 @@ class GaussianPolicy(nn.Module):
     act_dim: int
     hidden_dims: Sequence[int]
     dropout_rate: float = 0.0
+    kernel_init: str = DEFAULT_KERNEL_INIT
 
     @nn.compact
     def __call__(self, observations: jax.Array, training: bool = False) -> tuple[jax.Array, jax.Array]:
-        x = MLP(self.hidden_dims, dropout_rate=self.dropout_rate)(observations, training)
-        mean = jnp.tanh(nn.Dense(self.act_dim, kernel_init=default_init, name="mean")(x))
+        x = MLP(self.hidden_dims, dropout_rate=self.dropout_rate, kernel_init=self.kernel_init)(observations, training)
+        mean = jnp.tanh(nn.Dense(self.act_dim, kernel_init=KERNEL_INITS[self.kernel_init], name="mean")(x))
         log_std = self.param("log_std", nn.initializers.zeros, (self.act_dim,))
         return mean, jnp.broadcast_to(jnp.clip(log_std, IQL_LOG_STD_MIN, LOG_STD_MAX), mean.shape)
 
@@ -147,11 +162,12 @@ class ValueNet(nn.Module):
 
     hidden_dims: Sequence[int]
     layer_norm: bool = False
+    kernel_init: str = DEFAULT_KERNEL_INIT
 
     @nn.compact
     def __call__(self, observations: jax.Array) -> jax.Array:
-        x = MLP(self.hidden_dims, self.layer_norm)(observations)
-        return nn.Dense(1, kernel_init=default_init)(x)[..., 0]
+        x = MLP(self.hidden_dims, self.layer_norm, kernel_init=self.kernel_init)(observations)
+        return nn.Dense(1, kernel_init=KERNEL_INITS[self.kernel_init])(x)[..., 0]
 
 
 def sample_gaussian_in_box(key: jax.Array, mean: jax.Array, log_std: jax.Array) -> jax.Array:

@@ -70,18 +70,27 @@ class Nets:
     target_entropy: float
 
 
-def weight_decay_mask(params: Params) -> Params:
-    """True for Dense kernels only: biases and LayerNorm scales/biases are not decayed."""
-    return jax.tree_util.tree_map_with_path(lambda path, _: getattr(path[-1], "key", None) == "kernel", params)
+def weight_decay_mask(params: Params, which: str = "official") -> Params:
+    """Which critic leaves AdamW decays (AgentConfig.weight_decay_mask).
+
+    "official": every leaf but biases, LayerNorm scales included, as the reference's `decay_mask_fn`
+    (path[-1] != "bias"); "kernels": Dense kernels only (rlpd before issue 24), LayerNorm scales not decayed.
+    """
+    def decayed(path: tuple, _: Any) -> bool:
+        name = getattr(path[-1], "key", None)
+        return name != "bias" if which == "official" else name == "kernel"
+
+    return jax.tree_util.tree_map_with_path(decayed, params)
 
 
 @functools.cache
 def networks(config: AgentConfig, act_dim: int) -> Nets:
     hidden = (config.hidden_dim,) * config.num_layers
     critic_kwargs = dict(hidden_dims=hidden, layer_norm=config.critic_layer_norm,
-                         dropout_rate=config.critic_dropout)
+                         dropout_rate=config.critic_dropout, kernel_init=config.kernel_init)
     if config.critic_weight_decay > 0:
-        critic_tx = optax.adamw(config.critic_lr, weight_decay=config.critic_weight_decay, mask=weight_decay_mask)
+        mask = functools.partial(weight_decay_mask, which=config.weight_decay_mask)
+        critic_tx = optax.adamw(config.critic_lr, weight_decay=config.critic_weight_decay, mask=mask)
     else:
         critic_tx = optax.adam(config.critic_lr)
     target_entropy = config.target_entropy if config.target_entropy is not None else -act_dim / 2

@@ -216,6 +216,7 @@ def train_behaviour(body: str, work_dir: Path, steps: int | None = None, env_id:
 
     from rlpd_cli import agents
     from rlpd_cli.data.buffer import MixedSampler, ReplayBuffer
+    from rlpd_cli.specs import with_legacy_values
     from rlpd_cli.train import Checkpoint, LoopState, check_finite
 
     spec = resolve_body(body, env_id)
@@ -232,11 +233,13 @@ def train_behaviour(body: str, work_dir: Path, steps: int | None = None, env_id:
             "agent": config.model_dump(mode="json")}
     if meta_path.exists():
         old = json.loads(meta_path.read_text())
-        # An agent field added by a later rlpd release is read at its default: an upgrade keeps the run resumable.
+        # An agent field added by a later rlpd release is read at its default: an upgrade keeps the run resumable;
+        # one whose default changed (the init, issue 24) is read at the value the old run had (LEGACY_VALUES).
         fields = type(config).model_fields
+        old_agent = with_legacy_values("agent", old.get("agent", {}))
         old["agent"] = {**{k: meta["agent"][k] for k in meta["agent"]
-                           if k not in old.get("agent", {}) and meta["agent"][k] == _json_default(fields[k])},
-                        **old.get("agent", {})}
+                           if k not in old_agent and meta["agent"][k] == _json_default(fields[k])},
+                        **old_agent}
         if {k: v for k, v in old.items() if k != "steps"} != {k: v for k, v in meta.items() if k != "steps"}:
             raise DatasetError(f"{work_dir} holds a behaviour run with other settings",
                                hint="use another --work-dir, or remove it to start over")
@@ -371,7 +374,7 @@ def load_params(path: Path) -> tuple[Any, Any, int, int]:
     """(actor params, agent config, obs_dim, act_dim) of a file written by `save_params`."""
     from flax import serialization
 
-    from rlpd_cli.specs import AgentConfig
+    from rlpd_cli.specs import AgentConfig, with_legacy_values
 
     try:
         payload = serialization.msgpack_restore(Path(path).read_bytes())
@@ -380,7 +383,8 @@ def load_params(path: Path) -> tuple[Any, Any, int, int]:
     if not isinstance(payload, dict) or payload.get("format") != "rlpd-actor-1":
         raise DatasetError(f"{path}: not a behaviour policy file (format rlpd-actor-1)")
     obs_dim, act_dim = (int(d) for d in payload["dims"])
-    return payload["params"], AgentConfig.model_validate_json(payload["config"]), obs_dim, act_dim
+    config = AgentConfig(**with_legacy_values("agent", json.loads(payload["config"])))
+    return payload["params"], config, obs_dim, act_dim
 
 
 # ---------------------------------------------------------------------------------------------------------
