@@ -45,7 +45,7 @@ rlpd ablate --suite suites/locomotion-cpu.yaml --factor utd --levels 5 --set bud
 python benchmarks/utd_budget.py "$OUT/locomotion" "$OUT/utd-wall"
 
 # 7. Pixels: RLPD vs Online vs BC from 64x64 images on the embedded cartpole-swingup expert data (issue 12), 5 seeds;
-# 15 runs, ~9.3 core-hours on the Xeon (~4.7 h on 2 cores; 1.05-1.4x that on the AMD EPYC). Per seed and aggregated,
+# 15 runs, ~9.3 core-hours on the Xeon (~4.7 h on 2 cores; 1.4-1.9x per run on the AMD EPYC). Per seed and aggregated,
 # merged with the kept record of earlier sessions' seeds (benchmarks/results/pixels_scores.csv; --save adds these).
 # Then the same agent at UTD 1 for 12k env steps (1 seed each, the Polyak-limited critic of section 7;
 # ~1.7 core-hours) and the critic's values against that limit.

@@ -5,8 +5,8 @@
 
 Self-contained on purpose: a small numpy replay buffer and loop live here, so the learner is checked on its
 own (the project's buffer and trainer are tested elsewhere). Published SAC reaches ≈ −150 to −200 average
-return on Pendulum after ~10–20k steps. Each seed runs in its own process pinned to one core (STACK.md: two
-1-core processes beat one 2-core process). Writes benchmarks/results/sac_pendulum.{json,png}.
+return on Pendulum after ~10–20k steps. Each seed runs in its own process pinned to one core (docs/platform.md:
+two 1-core processes beat one 2-core process). Writes benchmarks/results/sac_pendulum.{json,png}.
 """
 
 from __future__ import annotations

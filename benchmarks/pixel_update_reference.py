@@ -2,7 +2,7 @@
 
     python benchmarks/pixel_update_reference.py [--batch-size 256] [--rounds 6] [--json]
 
-PIXELS.md measured "a from-scratch sketch of one full pixel update" at 0.82 s (batch 256) on this kind of CPU,
+Issue 12 measured "a from-scratch sketch of one full pixel update" at 0.82 s (batch 256) on this kind of CPU,
 on another day under unknown load. A figure from another day is no baseline (these machines are noisy and
 differ ~2x), so this script rewrites such a sketch from the description alone, sharing no code with rlpd_cli,
 and times it next to `rlpd_cli.agents.update` on the same batch shapes, in alternating rounds, so that the

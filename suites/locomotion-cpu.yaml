@@ -1,11 +1,11 @@
 # Locomotion at a size 2 CPU cores can run, on D4RL-style data made here (`rlpd data generate`, from the SAC
 # behaviour policies shipped in rlpd_cli/data/policies; no download): RLPD vs the same agent without data
 # (`online`) vs SACfD vs IQL + fine-tuning vs BC, on HalfCheetah medium-replay, 5 seeds, 10k env steps.
-# HalfCheetah rather than Hopper: our plain-SAC Hopper behaviour run plateaued low (docs/results.md,
-# "Locomotion data made here"), so Hopper's medium / medium-replay levels would be thin; HalfCheetah's
-# SAC run learned as published SAC does. The agent is RLPD-shaped (10 LayerNorm critics, symmetric 50/50
+# HalfCheetah rather than Hopper: our plain-SAC Hopper behaviour run plateaued low (docs/data.md; docs/results.md
+# 6b), so Hopper's medium / medium-replay levels would be thin; HalfCheetah's SAC run learned as published SAC
+# does. The agent is RLPD-shaped (10 LayerNorm critics, symmetric 50/50
 # sampling, the locomotion preset of Table 2: CDQ, entropy backup, 2 layers) but CPU-sized: 2 x 64 and
-# UTD 10. Cost, measured (docs/results.md): see the README's cost table.
+# UTD 10. Cost, measured (docs/results.md 6f): see docs/suites.md.
 # Scores are normalized by the generated random / expert returns (0 = uniform random, 100 = our SAC expert).
 # The workflow ablations (paper Fig. 6) and the UTD sweep run on the same suite:
 #   rlpd ablate --suite suites/locomotion-cpu.yaml --factor cdq --factor entropy
@@ -18,10 +18,10 @@ budget: {steps: 10000, start_training: 1000, eval_every: 1000, eval_episodes: 5,
          checkpoint_every: 5000, pretrain_steps: 20000, pretrain_eval_every: 5000}
 agent:
   preset: locomotion      # CDQ (Z = 2), entropy backup, 2 layers (Table 2)
-  hidden_dim: 64          # 2 x 64 instead of 2 x 256: CPU-sized (STACK.md)
+  hidden_dim: 64          # 2 x 64 instead of 2 x 256: CPU-sized (docs/platform.md)
   ensemble_size: 10
   utd: 10
-  init_temperature: 0.1   # alpha from 1.0 decays too slowly for a 10k-step budget (STACK.md)
+  init_temperature: 0.1   # alpha from 1.0 decays too slowly for a 10k-step budget (docs/platform.md)
 tasks: [halfcheetah-medium-replay-gen]
 variants:
   rlpd: {label: RLPD}

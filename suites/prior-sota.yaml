@@ -10,7 +10,7 @@ seeds: 5
 budget: {steps: 8000, start_training: 1000, eval_every: 500, eval_episodes: 10, log_every: 250,
          checkpoint_every: 2000, pretrain_steps: 20000, pretrain_eval_every: 4000}
 agent:
-  hidden_dim: 64          # the quickstart's CPU-sized widths (STACK.md)
+  hidden_dim: 64          # the quickstart's CPU-sized widths (docs/platform.md)
   num_layers: 2
   ensemble_size: 10
   num_min_qs: 2

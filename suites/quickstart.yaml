@@ -1,8 +1,8 @@
 # The embedded quickstart: PointMaze Medium with offline data the project generates itself (no download):
 # 150k transitions of a scripted expert driving between random cells, evaluated from a fixed far corner to
 # the opposite one. A scaled-down but RLPD-shaped agent (ensemble of 10, LayerNorm, UTD 10, symmetric
-# sampling) against the same agent without offline data (`online`) and SACfD. 2 seeds; the README states
-# the measured wall time (dataset generation included) and docs/results.md sections 1 and 1b the 10-seed
+# sampling) against the same agent without offline data (`online`) and SACfD. 2 seeds; docs/results.md
+# section 1 gives the measured wall time (dataset generation included), and sections 1 and 1b the 10-seed
 # evidence behind the budget and the batch size. `--seeds 10` reproduces it.
 # (UMaze was too easy to be decisive: an untrained deterministic policy reached its goal in 2 of 5 seeds.)
 name: quickstart
@@ -10,12 +10,12 @@ description: PointMaze Medium from a generated scripted-expert dataset - RLPD vs
 seeds: 2
 budget: {steps: 8000, start_training: 1000, eval_every: 500, eval_episodes: 10, log_every: 250, checkpoint_every: 2000}
 agent:
-  hidden_dim: 64          # 2 x 64 instead of 2 x 256: CPU-sized (STACK.md)
+  hidden_dim: 64          # 2 x 64 instead of 2 x 256: CPU-sized (docs/platform.md)
   num_layers: 2
   ensemble_size: 10
   num_min_qs: 2
-  utd: 10                 # UTD 5 was not enough within 4k steps on UMaze (STACK.md)
-  init_temperature: 0.1   # alpha from 1.0 decays too slowly for a 4k-step budget (STACK.md)
+  utd: 10                 # UTD 5 solves later and ends in a dip more often (docs/results.md 1b)
+  init_temperature: 0.1   # alpha from 1.0 decays too slowly for an 8k-step budget (docs/platform.md)
   batch_size: 96          # 2.5x cheaper than 256 on 2 cores; 10/10 seeds >= 80 % at 8k (results.md 1b;
                           # batch 64 was cheaper still but one of 10 seeds ended in a dip at 40 %)
 tasks: [pointmaze-medium]
