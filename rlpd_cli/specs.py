@@ -32,7 +32,7 @@ DOMAIN_PRESETS: dict[str, dict[str, Any]] = {
     "locomotion": {"num_min_qs": 2, "backup_entropy": True, "num_layers": 2},
     "antmaze": {"num_min_qs": 1, "backup_entropy": False, "num_layers": 3},
     "adroit": {"num_min_qs": 2, "backup_entropy": False, "num_layers": 3},
-    # + the reference pixel config (PIXELS.md): the D4PG conv encoder, E 10, UTD 1, initial alpha 0.1.
+    # + the reference pixel config (docs/pixels.md): the D4PG conv encoder, E 10, UTD 1, initial alpha 0.1.
     "dmc_pixels": {"num_min_qs": 1, "backup_entropy": False, "num_layers": 2, "encoder": "d4pg",
                    "ensemble_size": 10, "utd": 1, "init_temperature": 0.1},
 }

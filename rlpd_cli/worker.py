@@ -1,7 +1,7 @@
 """One run in one process: `python -m rlpd_cli.worker RUN_DIR [--cpus 0,1]`.
 
 Reads run.json, pins itself to its cores *before* JAX starts (on CPU, affinity is what bounds XLA's
-threads; STACK.md), calls `train.run`, and records the outcome in status.json. No exception escapes
+threads; docs/platform.md), calls `train.run`, and records the outcome in status.json. No exception escapes
 unrecorded; a SIGKILL cannot be recorded here, so the launcher records it.
 """
 

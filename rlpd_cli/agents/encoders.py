@@ -1,4 +1,4 @@
-"""Pixel encoders for the RLPD learner (paper Sec. 5, "Does RLPD transfer to pixels?"; PIXELS.md).
+"""Pixel encoders for the RLPD learner (paper Sec. 5, "Does RLPD transfer to pixels?"; docs/pixels.md).
 
 `encoder: d4pg` (AgentConfig) swaps the actor and critic of sac.py for these, with the same call signatures:
 

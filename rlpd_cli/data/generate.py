@@ -7,7 +7,7 @@ pixel_behaviour.py; `all_embedded()` lists every kind, and each has a `write` me
 The quickstart needs offline data without a download, so we generate it. The expert runs a BFS over the
 maze cells (`env.unwrapped.maze.maze_map`) toward the goal cell and PD-controls the ball to the centre of
 the next cell on the shortest path (the goal itself once in the goal cell): a = Kp (w - x) - Kd v + noise,
-Kp = 5, Kd = 0.5. STACK.md measured 20/20 successes on UMaze and Medium; tests check the success rate.
+Kp = 5, Kd = 0.5. We measured 20/20 successes on UMaze and Medium; tests check the success rate.
 
 Two kinds, both in `continuing_task=False` envs (the episode terminates at the goal, like the tasks'
 online and evaluation envs):
@@ -30,7 +30,7 @@ from rlpd_cli.data.behaviour import LocomotionDataset, generated_datasets
 from rlpd_cli.data.pixel_behaviour import PixelDataset, pixel_datasets
 from rlpd_cli.envs.mazes import POINTMAZE_EVAL_MAPS, G, R
 
-# Far-apart fixed evaluation pairs (random pairs give an untrained policy 0-0.3 success: STACK.md).
+# Far-apart fixed evaluation pairs (random pairs give an untrained policy 0-0.3 success, measured).
 POINTMAZE_ENV_IDS = {"umaze": "PointMaze_UMaze-v3", "medium": "PointMaze_Medium-v3", "large": "PointMaze_Large-v3"}
 # gymnasium-robotics' own time limits for these mazes.
 POINTMAZE_HORIZONS = {"umaze": 300, "medium": 600, "large": 800}

@@ -1,6 +1,6 @@
 """V-D4RL-style pixel data made here: a state SAC behaviour policy, rolled out while rendering every step.
 
-V-D4RL (Lu et al. 2022; /work/shared/PIXELS.md) was made from state-based SAC behaviour policies on the
+V-D4RL (Lu et al. 2022; docs/pixels.md) was made from state-based SAC behaviour policies on the
 dm_control proprio observations, rolled out stochastically with every step rendered 64×64 from camera 0 at
 action repeat 2. We do the same for one cheap task, with the behaviour.py pipeline (our own SAC,
 `train_behaviour` / `finalize_behaviour`, NumpyActor, `rollout` with per-episode seeds):

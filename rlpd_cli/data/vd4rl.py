@@ -8,7 +8,7 @@ Convention (V-D4RL's author, v-d4rl issue #8): row 0 is the reset (zero action, 
 action taken at i-1 and the reward received on arriving at i. So transition i (i = 1..T) is
 (frames up to i-1, action[i], reward[i], frames up to i), terminal iff is_terminal[i] (never, in DMC), and the
 T+1 images are exactly OfflineData's "T_e + 1 observation rows per episode": every frame is stored once,
-and a frame stack never reaches back across `is_first` (the official loader's stitching bug, PIXELS.md).
+and a frame stack never reaches back across `is_first` (the official loader's stitching bug, docs/pixels.md).
 
 A reference `vd4rl/<domain_task>/<level>` is looked up in $VD4RL_DIR/main/... and then in the store
 (`<datasets root>/vd4rl/main/...`, where `rlpd data import DIR` copies it); a path to a folder of such npz

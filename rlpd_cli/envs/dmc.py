@@ -1,7 +1,7 @@
 """dm_control tasks as gymnasium envs: state (flattened proprio) or pixels (V-D4RL's observation pipeline).
 
 `DMCEnv("walker-walk", pixels=True)` follows V-D4RL / the reference pixel pipeline (see
-/work/shared/PIXELS.md): the suite's own time limit of 1000 physics-control steps, action repeat 2 (rewards
+docs/pixels.md): the suite's own time limit of 1000 physics-control steps, action repeat 2 (rewards
 summed) = 500 agent steps, reported as truncation (DMC tasks never terminate: a step with discount 0 would
 be a termination); actions in [-1, 1] rescaled to the spec; pixels = 64×64 RGB from camera 0 (camera 2 for
 quadruped), the last 3 frames stacked oldest-first along channels as uint8 (H, W, 3·3); reset fills the
@@ -144,7 +144,7 @@ class RecordingDMCEnv(DMCEnv):
     exactly as DMCEnv(pixels=True) does (same size, camera, shadow map, moment after the action repeat) and
     records the episode in V-D4RL's rows (vd4rl.py): row 0 = the reset (zero action, reward 0, discount 1),
     row i = the action taken at i-1, the reward and discount on arriving at i. Each finished episode goes to
-    `on_episode(reset_seed, rows)`; that is how V-D4RL was recorded (PIXELS.md) and how
+    `on_episode(reset_seed, rows)`; that is how V-D4RL was recorded (docs/pixels.md) and how
     rlpd_cli/data/pixel_behaviour.py makes its datasets."""
 
     def __init__(self, name: str, on_episode: Callable[[int | None, dict[str, np.ndarray]], None],
