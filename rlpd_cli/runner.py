@@ -116,22 +116,31 @@ class VariantScore:
     lo: float
     hi: float
     n: int
+    fell_back: int = 0  # seeds that fell back after solving (report/stability.py)
 
 
 def verdict(runs: list[PlannedRun]) -> tuple[list[VariantScore], list[str]]:
     """Per task, each variant's final-score IQM and CI over the finished runs of this plan, and one sentence
-    per task saying whether the best variant's CI lies above every other's (the newcomer's question)."""
+    per task saying whether the best variant's CI lies above every other's (the newcomer's question), and how
+    many of its seeds fell back after solving (the report's definition: report/stability.py)."""
+    from rlpd_cli.report.collect import eval_curve
+    from rlpd_cli.report.stability import FELL, SOLVED, seed_stability
     from rlpd_cli.report.stats import bootstrap_ci
 
     finals: dict[tuple[str, str], list[float]] = {}
+    fell: dict[tuple[str, str], int] = {}
     for run in runs:
         score = run.run_dir.final_score() if run.done else None
         if score is not None:
-            finals.setdefault((run.spec.task.name, run.spec.variant), []).append(score)
+            key = (run.spec.task.name, run.spec.variant)
+            finals.setdefault(key, []).append(score)
+            curve = eval_curve(run.run_dir)
+            seed = seed_stability(curve) if curve is not None else None
+            fell[key] = fell.get(key, 0) + bool(seed is not None and seed.fell_back_after_solving)
     scores = []
     for (task, variant), values in finals.items():
         ci = bootstrap_ci([np.asarray(values)], "iqm")
-        scores.append(VariantScore(task, variant, ci.point, ci.lo, ci.hi, ci.n))
+        scores.append(VariantScore(task, variant, ci.point, ci.lo, ci.hi, ci.n, fell[(task, variant)]))
     sentences = []
     for task in dict.fromkeys(s.task for s in scores):
         rows = sorted((s for s in scores if s.task == task), key=lambda s: -s.iqm)
@@ -148,6 +157,9 @@ def verdict(runs: list[PlannedRun]) -> tuple[list[VariantScore], list[str]]:
             overlap = [r.variant for r in rest if not (np.isfinite(r.hi) and best.lo > r.hi)]
             sentences.append(f"{task}: {best.variant} scores highest, but its CI overlaps "
                              f"{', '.join(overlap)}'s with {best.n} seeds: not a clear difference")
+        if best.fell_back:
+            sentences[-1] += (f"; {best.fell_back} of {best.n} {best.variant} seed{'s' * (best.n != 1)} fell back "
+                              f"after solving (≥ {FELL:g} points below their best after reaching {SOLVED:g})")
     return scores, sentences
 
 

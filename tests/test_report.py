@@ -29,6 +29,13 @@ def test_iqm_is_the_25_percent_trimmed_mean_of_pooled_runs() -> None:
     assert stats.iqm([x]) == pytest.approx(np.mean([1, 50, 60, 70]))
 
 
+def test_iqm_equals_scipy_trim_mean_for_every_number_of_runs() -> None:
+    rng = np.random.default_rng(2)
+    for n in range(1, 30):
+        x = rng.integers(0, 11, size=(40, n)).astype(float) * 10   # ties, as in 10-episode success scores
+        np.testing.assert_array_equal(stats.ESTIMATORS["iqm"](x), trim_mean(x, 0.25, axis=-1))
+
+
 def test_optimality_gap_counts_only_shortfall_below_100() -> None:
     assert stats.optimality_gap([np.array([50.0, 100.0, 120.0])]) == pytest.approx(50 / 3)
 
@@ -211,6 +218,16 @@ def test_diverged_runs_are_excluded_and_counted(report) -> None:
     assert (row["n"], row["excluded"]) == (1, 1)
     assert row["final_mean"] == pytest.approx(50.0)
     assert any("diverged" in w and "antmaze-umaze-v2/layernorm=off/seed_0" in w for w in result.warnings)
+
+
+def test_rising_curves_have_no_fall_and_a_last3_below_the_final(report) -> None:
+    result, console = report
+    row = _row(result, "pointmaze-umaze", "rlpd")
+    assert (row["n_online"], row["n_fell_back"], row["fell_back"], row["final_minus_best"]) == (4, 0, 0.0, 0.0)
+    # ramps to 10..40: the last three evaluations are at 20k, 30k, 40k, so last-3 = final * (.5 + .75 + 1) / 3
+    assert row["last3_iqm"] == pytest.approx(np.mean([20 * 0.75, 30 * 0.75]))
+    assert "0 of 4: 0.00 [0.00, 0.00]" in (result.out / "summary.md").read_text()
+    assert "0 of 4: 0.00 [0.00, 0.00]" in console
 
 
 def test_one_seed_says_no_ci(report) -> None:

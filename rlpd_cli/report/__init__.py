@@ -3,6 +3,7 @@
     collect.py   run dirs -> one tidy DataFrame (which runs count, and why)
     curves.py    seeds aligned on evaluation steps, task and domain curves
     stats.py     IQM, median, mean, optimality gap, stratified bootstrap, PoI, performance profiles
+    stability.py per seed: best, final, last-3, fell back (after solving); one definition for report and verdict
     summary.py   the summary table (per task, per domain, all tasks)
     tables.py    summary.csv / .md / .tex and the terminal table
     plots.py     curves, ablation panels, aggregate intervals, profiles, PoI, Q-values
@@ -22,6 +23,7 @@ from rlpd_cli.errors import RlpdError
 from rlpd_cli.report import html, tables
 from rlpd_cli.report.collect import collect
 from rlpd_cli.report.plots import Plotter
+from rlpd_cli.report.stability import FELL, LAST, SOLVED
 from rlpd_cli.report.summary import Scores, summarize
 
 FORMATS = ("png", "svg", "pdf")
@@ -110,8 +112,15 @@ def _notes(summary: pd.DataFrame, ref: str | None, threshold: float) -> list[str
     if ref is not None:
         notes.append(f"P(> {ref}): probability that a run of the variant beats a run of {ref} (ties 1/2), "
                      "averaged over tasks.")
+    notes += [f"Stability, on the online phase (steps ≥ 0; offline pre-training never counts as a best): "
+              f"last-3 IQM: IQM over seeds of each seed's mean over its last {LAST} evaluations; "
+              f"fell back: seeds that fell ≥ {FELL:g} points below their best score so far (count of seeds, "
+              f"then share); final − best: mean over seeds of the last evaluation minus the best; "
+              f"solved (≥ {SOLVED:g}): seeds that reached {SOLVED:g}, and how many of them then fell back. "
+              "CIs: 95% stratified bootstrap over seeds. Definitions: docs/report.md."]
     if (summary["running"] > 0).any():
-        notes.append("Runs still in progress count with their latest evaluation.")
+        notes.append("Runs still in progress count with their latest evaluation; a fall already seen counts in "
+                     "'fell back', while final − best and last-3 IQM can still change.")
     return notes
 
 

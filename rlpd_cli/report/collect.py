@@ -28,6 +28,7 @@ import numpy as np
 import pandas as pd
 
 from rlpd_cli.errors import RlpdError
+from rlpd_cli.report.curves import Run, clean_run
 from rlpd_cli.results import EVAL_CSV, TRAIN_CSV, RunDir, find_run_dirs
 from rlpd_cli.specs import hashed_fields
 
@@ -127,6 +128,14 @@ def collect(results_dir: Path, include_diverged: bool = False) -> Collected:
     used = runs[runs["used"] & (runs["label"] != "")].sort_values("updated_at")
     labels = dict(zip(used["variant"], used["label"], strict=True))
     return Collected(evals=evals, train=train, runs=runs, factors=factors, warnings=warnings, labels=labels)
+
+
+def eval_curve(run: RunDir, value: str = "normalized_score") -> Run | None:
+    """One run's evaluations of `value` as (steps, values), read as the report reads them; None without any."""
+    table = _read_csv(run.path / EVAL_CSV, str(run.path), [], required=False)
+    if table is None or value not in table:
+        return None
+    return clean_run(table["step"], table[value])
 
 
 def _rel(path: Path, root: Path) -> str:

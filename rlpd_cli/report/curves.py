@@ -46,13 +46,23 @@ def runs_of(df: pd.DataFrame, value: str = "score") -> dict[str, Run]:
     keys, steps, vals = keys[order], steps[order], vals[order]
     bounds = np.flatnonzero(keys[1:] != keys[:-1]) + 1
     for k, s, v in zip(np.split(keys, bounds), np.split(steps, bounds), np.split(vals, bounds), strict=True):
-        ok = np.isfinite(v)
-        if ok.any():
-            s, v = s[ok], v[ok]
-            # A resumed run may log a step twice; keep the last value logged for it.
-            last = np.r_[s[1:] != s[:-1], True]
-            out[str(k[0])] = (s[last], v[last])
+        run = clean_run(s, v)
+        if run is not None:
+            out[str(k[0])] = run
     return out
+
+
+def clean_run(steps: np.ndarray, values: np.ndarray) -> Run | None:
+    """One run's (steps, values) in logged order -> sorted by step, missing values dropped; None if none left."""
+    order = np.argsort(steps, kind="stable")
+    s, v = np.asarray(steps, dtype=float)[order], np.asarray(values, dtype=float)[order]
+    ok = np.isfinite(v)
+    if not ok.any():
+        return None
+    s, v = s[ok], v[ok]
+    # A resumed run may log a step twice; keep the last value logged for it.
+    last = np.r_[s[1:] != s[:-1], True]
+    return s[last], v[last]
 
 
 def align(runs: list[Run], grid: np.ndarray) -> np.ndarray:

@@ -24,7 +24,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import trim_mean
 
 REPS = 2000
 ALPHA = 0.05
@@ -49,7 +48,11 @@ class Interval:
 # -- point estimates, vectorized along the last axis (one row per bootstrap replicate) -------------------
 
 def _iqm(x: np.ndarray) -> np.ndarray:
-    return trim_mean(x, 0.25, axis=-1)
+    """scipy.stats.trim_mean(x, 0.25, axis=-1): the same partition and slice, without scipy's per-call argument
+    handling (~1 ms a call, 150x the work on one task's seeds; measured with benchmarks/report_speed.py)."""
+    n = x.shape[-1]
+    lo = int(0.25 * n)
+    return np.mean(np.partition(x, (lo, n - lo - 1), axis=-1)[..., lo:n - lo], axis=-1)
 
 
 def _mean(x: np.ndarray) -> np.ndarray:
@@ -141,6 +144,37 @@ def interval_estimates(per_task: PerTask, reps: int = REPS, alpha: float = ALPHA
             continue
         lo, hi = np.percentile(fn(samples), [100 * alpha / 2, 100 * (1 - alpha / 2)])
         out[name] = Interval(point, float(lo), float(hi), n)
+    return out
+
+
+def column_intervals(per_task: Sequence[np.ndarray], estimators: Sequence[str], reps: int = REPS,
+                     alpha: float = ALPHA, seed: int = 0) -> list[Interval]:
+    """Several statistics of the same runs, each with a stratified-bootstrap CI from one shared resample.
+
+    Per task a (runs, k) array, one column per statistic (column j is estimated with `estimators[j]`); a
+    replicate draws whole rows, so the columns of one replicate come from the same runs (the stability
+    columns of the summary: share that fell back, final - best, last-3 score). Rows with a non-finite value
+    are dropped. No CI when every task has a single run, as in `bootstrap_ci`.
+    """
+    tasks = [np.asarray(x, dtype=float).reshape(len(x), len(estimators)) for x in per_task]
+    tasks = [x[np.isfinite(x).all(axis=1)] for x in tasks]
+    tasks = [x for x in tasks if len(x)]
+    if not tasks:
+        return [Interval(float("nan"), float("nan"), float("nan"), 0) for _ in estimators]
+    pooled = np.concatenate(tasks)
+    n = len(pooled)
+    # The resampled row numbers, drawn once; each column is gathered on its own (contiguous: 2x faster).
+    rows = stratified_resample([np.arange(len(x)) for x in tasks], reps, np.random.default_rng(seed)) \
+        if not all(len(x) < 2 for x in tasks) else None
+    out = []
+    for j, name in enumerate(estimators):
+        point = float(ESTIMATORS[name](pooled[:, j]))
+        if rows is None:
+            out.append(Interval(point, float("nan"), float("nan"), n))
+            continue
+        samples = np.concatenate([x[:, j][idx] for x, idx in zip(tasks, rows, strict=True)], axis=1)
+        lo, hi = np.percentile(ESTIMATORS[name](samples), [100 * alpha / 2, 100 * (1 - alpha / 2)])
+        out.append(Interval(point, float(lo), float(hi), n))
     return out
 
 

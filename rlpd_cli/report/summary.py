@@ -1,6 +1,6 @@
 """The summary table: per task x variant, per domain x variant, and over all tasks.
 
-Definitions (also in the report's README section of benchmarks/README.md and in the docstrings below):
+Definitions (also in docs/report.md, which explains every column, and in the docstrings below):
 
 * final score: a run's last evaluation; a run in progress counts with its latest one (and is counted in
   `running`, so the table can mark it);
@@ -14,6 +14,12 @@ Definitions (also in the report's README section of benchmarks/README.md and in 
 * steps count from 0 = the first online step: budget fractions are of the online budget, so pre-training
   (steps -pretrain_steps..0) never shifts them;
 * probability of improvement over the reference variant on final scores (ties 1/2), with a CI;
+* stability (stability.py, on the online phase, steps >= 0): last-3 IQM (IQM over seeds of each seed's mean
+  over its last 3 evaluations, CI as IQM's); fell back (share of seeds that fell >= 50 points below their
+  best so far; a stratified-bootstrap CI over seeds, one resample shared with final - best and last-3);
+  final - best (mean over seeds); solved (seeds that reached 90) and how many of them fell back after. A run
+  in progress counts with the evaluations it has: a fall already seen stays, final - best can still change.
+  Tasks scored by raw return get last-3 and final - best in return units and no fell-back share;
 * domain and "all" rows pool the tasks' runs (IQM stratified over tasks, PoI averaged over tasks, budgets
   averaged over tasks, mean +- std over seed numbers of the per-seed task average); tasks without a
   normalized score are left out of them.
@@ -26,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from rlpd_cli.report import curves, stats
+from rlpd_cli.report import curves, stability, stats
 from rlpd_cli.report.collect import EXCLUDED, Collected
 
 BUDGETS = (0.25, 0.5, 1.0)
@@ -46,6 +52,7 @@ class Scores:
     tasks: list[str] = field(default_factory=list)
     variants: list[str] = field(default_factory=list)
     _common: dict[str, float] = field(default_factory=dict)
+    _stability: dict[tuple[str, str], list[stability.SeedStability]] = field(default_factory=dict)
 
     @classmethod
     def build(cls, collected: Collected) -> Scores:
@@ -83,6 +90,14 @@ class Scores:
             ends = done or [r[0][-1] for _, r in runs]
             self._common[task] = float(min(ends)) if ends else float("nan")
         return self._common[task]
+
+    def stability(self, task: str, variant: str) -> list[stability.SeedStability]:
+        """Per seed with an online evaluation: best, final, last-3, how far it fell (stability.py)."""
+        key = (task, variant)
+        if key not in self._stability:
+            per_seed = (stability.seed_stability(r) for r in self.runs.get(key, {}).values())
+            self._stability[key] = [s for s in per_seed if s is not None]
+        return self._stability[key]
 
     def normalized_tasks(self, tasks: list[str] | None = None) -> list[str]:
         return [t for t in (tasks or self.tasks) if self.kind.get(t) == "normalized"]
@@ -126,7 +141,12 @@ def summarize(scores: Scores, reference: str | None, threshold: float = 50.0, se
 def _columns(threshold: float) -> list[str]:
     return ["scope", "domain", "task", "variant", "n", "n_tasks", "running", "excluded", "final_mean", "final_std",
             "iqm", "iqm_lo", "iqm_hi", "budget_step", *[f"score_at_{int(b * 100)}" for b in BUDGETS],
-            f"steps_to_{threshold:g}", "success", "poi", "poi_lo", "poi_hi", "score_kind"]
+            f"steps_to_{threshold:g}", "success", "poi", "poi_lo", "poi_hi", *STABILITY_COLUMNS, "score_kind"]
+
+
+STABILITY_COLUMNS = ["n_online", "last3_iqm", "last3_iqm_lo", "last3_iqm_hi", "n_fell_back", "fell_back",
+                     "fell_back_lo", "fell_back_hi", "final_minus_best", "final_minus_best_lo",
+                     "final_minus_best_hi", "n_solved", "n_fell_back_after_solving"]
 
 
 def _excluded_counts(collected: Collected) -> dict[tuple[str, str], int]:
@@ -153,6 +173,7 @@ def _task_row(scores: Scores, task: str, variant: str, ref: str | None, threshol
     for b in BUDGETS:
         row[f"score_at_{int(b * 100)}"] = float(np.nanmean([curves.value_at(r, b * budget) for r in runs.values()]))
     row.update(_poi(scores, [task], variant, ref, seed))
+    row.update(_stability(scores, [task], variant, seed))
     return row
 
 
@@ -182,6 +203,7 @@ def _group_row(scores: Scores, scope: str, name: str, tasks: list[str], variant:
             vals.append(np.nanmean([curves.value_at(r, step) for r in scores.runs[(t, variant)].values()]))
         row[f"score_at_{int(b * 100)}"] = float(np.nanmean(vals))
     row.update(_poi(scores, tasks, variant, ref, seed))
+    row.update(_stability(scores, tasks, variant, seed))
     return row
 
 
@@ -205,6 +227,27 @@ def _poi(scores: Scores, tasks: list[str], variant: str, ref: str | None, seed: 
         return nan
     ci = stats.poi_ci([scores.finals(t, variant) for t in both], [scores.finals(t, ref) for t in both], seed=seed)
     return {"poi": ci.point, "poi_lo": ci.lo, "poi_hi": ci.hi}
+
+
+def _stability(scores: Scores, tasks: list[str], variant: str, seed: int) -> dict:
+    """The stability columns over the seeds of `tasks` (stratified by task, one shared bootstrap resample)."""
+    per_seed = [seeds for t in tasks if (seeds := scores.stability(t, variant))]
+    flat = [s for seeds in per_seed for s in seeds]
+    # A 50-point fall means something on the normalized scale (%) only, not in raw return units.
+    normalized = all(scores.kind.get(t) == "normalized" for t in tasks)
+    names = ["fell_back"] * normalized + ["final_minus_best", "last3_iqm"]
+    per_task = [np.array([[float(s.fell_back)] * normalized + [s.gap, s.last3] for s in seeds]) for seeds in per_seed]
+    found = dict(zip(names, stats.column_intervals(per_task, ["mean"] * normalized + ["mean", "iqm"], seed=seed),
+                     strict=True))
+    nan = float("nan")
+    row: dict = {"n_online": len(flat)}
+    for name in ("last3_iqm", "fell_back", "final_minus_best"):
+        ci = found.get(name, stats.Interval(nan, nan, nan, 0))
+        row[name], row[f"{name}_lo"], row[f"{name}_hi"] = ci.point, ci.lo, ci.hi
+    for name, counted in (("n_fell_back", lambda s: s.fell_back), ("n_solved", lambda s: s.solved),
+                          ("n_fell_back_after_solving", lambda s: s.fell_back_after_solving)):
+        row[name] = sum(counted(s) for s in flat) if normalized else nan
+    return row
 
 
 def _final_success(scores: Scores, task: str, variant: str) -> float:

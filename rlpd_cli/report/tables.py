@@ -11,7 +11,10 @@ from rich.markup import escape
 from rich.table import Table
 from rich.text import Text
 
+from rlpd_cli.report.stability import SOLVED
 from rlpd_cli.report.summary import BUDGETS
+
+LAST3, FELL_BACK, GAP = "last-3 IQM [95% CI]", "fell back [95% CI]", "final − best [95% CI]"
 
 
 def fmt_steps(x: float) -> str:
@@ -51,6 +54,41 @@ def _iqm(row: pd.Series) -> str:
     return f"{_num(row['iqm'])} [{_num(row['iqm_lo'])}, {_num(row['iqm_hi'])}]"
 
 
+def _last3(row: pd.Series) -> str:
+    if not math.isfinite(row["last3_iqm"]):
+        return "–"
+    if not math.isfinite(row["last3_iqm_lo"]):
+        return f"{_num(row['last3_iqm'])} (no CI)"
+    return f"{_num(row['last3_iqm'])} [{_num(row['last3_iqm_lo'])}, {_num(row['last3_iqm_hi'])}]"
+
+
+def _fell_back(row: pd.Series) -> str:
+    """"2 of 10: 0.20 [0.00, 0.50]": seeds that fell >= 50 points below their best so far, share and CI."""
+    if not math.isfinite(row["fell_back"]):
+        return "–"
+    count = f"{int(row['n_fell_back'])} of {int(row['n_online'])}"
+    if not math.isfinite(row["fell_back_lo"]):
+        return f"{count} (no CI)"
+    return f"{count}: {row['fell_back']:.2f} [{row['fell_back_lo']:.2f}, {row['fell_back_hi']:.2f}]"
+
+
+def _gap(row: pd.Series) -> str:
+    if not math.isfinite(row["final_minus_best"]):
+        return "–"
+    if not math.isfinite(row["final_minus_best_lo"]):
+        return f"{_num(row['final_minus_best'])} (no CI)"
+    return (f"{_num(row['final_minus_best'])} [{_num(row['final_minus_best_lo'])}, "
+            f"{_num(row['final_minus_best_hi'])}]")
+
+
+def _solved(row: pd.Series) -> str:
+    """"8 of 10, 2 fell back": seeds that reached the solve score, and how many of those fell back after."""
+    if not math.isfinite(row["n_solved"]) or not row["n_online"]:
+        return "–"
+    after = int(row["n_fell_back_after_solving"])
+    return f"{int(row['n_solved'])} of {int(row['n_online'])}" + (f", {after} fell back" if after else "")
+
+
 def _poi(row: pd.Series) -> str:
     if not math.isfinite(row["poi"]):
         return "–"
@@ -68,6 +106,10 @@ def display_frame(summary: pd.DataFrame, reference: str | None, threshold: float
         "task": task, "variant": summary["variant"], "seeds": summary.apply(_seeds, axis=1),
         "final score (mean ± std)": summary.apply(_mean_std, axis=1),
         "IQM [95% CI]": summary.apply(_iqm, axis=1),
+        LAST3: summary.apply(_last3, axis=1),
+        FELL_BACK: summary.apply(_fell_back, axis=1),
+        GAP: summary.apply(_gap, axis=1),
+        f"solved (≥ {SOLVED:g})": summary.apply(_solved, axis=1),
         "budget (steps)": summary["budget_step"].map(fmt_steps),
     })
     for b in BUDGETS:
@@ -102,7 +144,8 @@ _TEX = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#
 
 def tex_escape(text: str) -> str:
     out = "".join(_TEX.get(ch, ch) for ch in str(text))
-    return out.replace("±", r"$\pm$").replace("–", "--").replace(">", r"$>$")
+    return out.replace("±", r"$\pm$").replace("–", "--").replace(">", r"$>$").replace("≥", r"$\geq$") \
+        .replace("−", r"$-$")
 
 
 def write_latex(display: pd.DataFrame, scopes: pd.Series, caption: str, path: Path) -> Path:
@@ -127,7 +170,8 @@ def print_report(console: Console, summary: pd.DataFrame, reference: str | None,
                  warnings: list[str]) -> None:
     table = Table(title="RLPD report: final normalized score (%)", header_style="bold")
     for col, justify in (("task", "left"), ("variant", "left"), ("seeds", "right"),
-                         ("final (mean ± std)", "right"), ("IQM [95% CI]", "right")):
+                         ("final (mean ± std)", "right"), ("IQM [95% CI]", "right"), ("last-3 IQM", "right"),
+                         ("fell back", "right"), ("final − best", "right")):
         table.add_column(col, justify=justify)
     if reference is not None:
         table.add_column(f"P(> {reference})", justify="right")
@@ -136,7 +180,8 @@ def print_report(console: Console, summary: pd.DataFrame, reference: str | None,
         if prev is not None and row["task"] != prev:
             table.add_section()
         label = row["task"] + (" (return)" if row["score_kind"] == "return" else "")
-        cells = [label if row["task"] != prev else "", row["variant"], _seeds(row), _mean_std(row), _iqm(row)]
+        cells = [label if row["task"] != prev else "", row["variant"], _seeds(row), _mean_std(row), _iqm(row),
+                 _last3(row), _fell_back(row), _gap(row)]
         if reference is not None:
             cells.append(_poi(row))
         table.add_row(*[Text(c) for c in cells], style="bold" if row["scope"] != "task" else None)
