@@ -131,13 +131,13 @@ class AgentConfig(_Model):
         "AdamW weight decay of the critic, on the leaves weight_decay_mask names (paper Fig. 9 uses 0.01)."))
     weight_decay_mask: Literal["official", "kernels"] = Field("official", description=(
         "Critic leaves critic_weight_decay decays. official (the reference's decay_mask_fn): all but biases, "
-        "LayerNorm scales included; kernels: Dense kernels only (rlpd before 2026-12)."))
+        "LayerNorm scales included; kernels: Dense kernels only (rlpd until 2026-12-18)."))
     backup_entropy: bool = Field(True, description="Add -gamma * alpha * log pi(a'|s') to the TD target.")
     num_layers: int = Field(2, ge=1, le=8, description="Hidden layers in actor and critic MLPs (paper: 2 or 3).")
     hidden_dim: int = Field(256, ge=1, le=4096, description="Units per hidden layer.")
     kernel_init: Literal["xavier_uniform", "he_normal"] = Field("xavier_uniform", description=(
         "Init of every Dense kernel (actor, critic, value, pixel latent). xavier_uniform: the official RLPD "
-        "code's; he_normal: truncated N(0, 2/fan_in), rlpd before 2026-12, kept by iql_finetune and bc "
+        "code's; he_normal: truncated N(0, 2/fan_in), rlpd until 2026-12-18, kept by iql_finetune and bc "
         "(closer to the official IQL's orthogonal(sqrt 2)). Conv kernels are xavier_uniform either way."))
 
     # Design choice 1: symmetric sampling.

@@ -18,4 +18,4 @@ tasks:
   - {name: hopper, env: Hopper-v5, ref_min_score: -20.272305, ref_max_score: 3234.3}
 variants:
   sac: {label: "SAC (xavier_uniform, official)"}
-  sac-he-normal: {kernel_init: he_normal, label: "SAC (he_normal, rlpd before 2026-12)"}
+  sac-he-normal: {kernel_init: he_normal, label: "SAC (he_normal, rlpd until 2026-12-18)"}
