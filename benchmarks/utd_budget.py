@@ -33,7 +33,8 @@ SUITE = "locomotion-cpu"
 
 
 def curves(root: Path, variant: str) -> list[pd.DataFrame]:
-    return [pd.read_csv(f) for f in sorted((root / SUITE / TASK / variant).glob("seed_*/eval.csv"))]
+    """The variant's runs anywhere under root: the suite's own folder, or OUT/ablations/<factor>/ (issue 27)."""
+    return [pd.read_csv(f) for f in sorted(root.rglob(f"{SUITE}/{TASK}/{variant}/seed_*/eval.csv"))]
 
 
 def score_at(runs: list[pd.DataFrame], step: int) -> np.ndarray:

@@ -197,14 +197,15 @@ def _check_runs_everywhere(name: str, overrides: dict[str, Any]) -> None:
 
 
 def factor_table() -> list[dict[str, str]]:
-    """Rows for `rlpd factors`: name, levels, what each level changes, paper figure, description."""
+    """Rows for `rlpd factors`: name, levels (every level is ablated by default), what each level changes,
+    paper figure, description. A terminal wraps a cell between words, never inside `field=value`."""
     rows = []
     for f in FACTORS.values():
         changes = "; ".join(
             f"{label}: " + ", ".join(f"{k}={_fmt(v)}" for k, v in overrides.items())
             for label, overrides in f.levels.items())
-        rows.append({"name": f.name, "levels": ", ".join(f.levels), "default_levels": ", ".join(f.default_levels),
-                     "changes": changes, "paper": f.paper, "description": f.description})
+        rows.append({"name": f.name, "levels": ", ".join(f.levels), "changes": changes, "paper": f.paper,
+                     "description": f.description})
     return rows
 
 

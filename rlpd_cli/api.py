@@ -91,11 +91,13 @@ def run(suite: Suite | str | Path, out: str | Path = "results", *, seeds: int | 
         tasks: Sequence[str] | None = None, variants: Sequence[str] | None = None,
         variant_table: dict[str, Variant] | None = None, workers: int | None = None, force: bool = False,
         backend: str | None = None, ray_address: str | None = None, download: bool = False,
-        console: Console | None = None, quiet: bool = False) -> LaunchResult:
-    """Run a suite like `rlpd run`: finished runs are skipped, each run in its own worker process.
+        console: Console | None = None, quiet: bool = False, wait: bool = False) -> LaunchResult:
+    """Run a suite like `rlpd run`: finished runs are skipped (a run id done in another folder under `out`
+    is reused), each run in its own worker process.
 
-    Returns the LaunchResult (`.ok`, `.by_state`, `.interrupted`); failed runs do not raise, their
-    status.json says why. `quiet` hides the progress display.
+    Returns the LaunchResult (`.ok`, `.complete`, `.by_state`, `.interrupted`, `.reused`); failed runs do not
+    raise, their status.json says why. A run another process is running is left to it (`by_state["running
+    elsewhere"]`, so `.complete` is False); `wait` follows it to its end. `quiet` hides the progress display.
     """
     from rlpd_cli import runner
 
@@ -103,7 +105,7 @@ def run(suite: Suite | str | Path, out: str | Path = "results", *, seeds: int | 
     runs = plan(suite, out, seeds=seeds, tasks=tasks, variants=variants, variant_table=variant_table)
     console = console or Console(quiet=quiet)
     return runner.execute(suite, runs, Path(out), console=console, force=force, workers=workers, backend=backend,
-                          ray_address=ray_address, download=download)
+                          ray_address=ray_address, download=download, wait=wait)
 
 
 def load_results(path: str | Path, include_diverged: bool = False) -> pd.DataFrame:
@@ -128,17 +130,28 @@ def report(path: str | Path, out: str | Path | None = None, *, formats: Sequence
                         reference=reference, console=console)
 
 
-def status(path: str | Path = "results") -> list[dict[str, Any]]:
-    """One row per run directory below `path`: run, task, variant, seed, state, step, total_steps, score,
-    wall_time_s, note. Raises RlpdError when there is none."""
-    from rlpd_cli.errors import RlpdError
+def require_run_dirs(path: str | Path) -> list:
+    """The run directories below `path` (RunDir); UsageError (exit 2) when it is missing or holds none."""
+    from rlpd_cli.errors import UsageError
     from rlpd_cli.results import find_run_dirs
 
     root = Path(path)
-    runs = list(find_run_dirs(root)) if root.is_dir() else []
+    hint = "run a suite first, e.g. `rlpd run suites/quickstart.yaml`, or point at the folder it wrote (results/)"
+    if not root.exists():
+        raise UsageError(f"{root}: no such directory", hint=hint)
+    if not root.is_dir():
+        raise UsageError(f"{root}: not a directory", hint=hint)
+    runs = list(find_run_dirs(root))
     if not runs:
-        raise RlpdError(f"{root}: no run directories found",
-                        hint="run a suite first, e.g. `rlpd run suites/quickstart.yaml`")
+        raise UsageError(f"{root}: no run directories found (folders with a run.json) below it", hint=hint)
+    return runs
+
+
+def status(path: str | Path = "results") -> list[dict[str, Any]]:
+    """One row per run directory below `path`: run, task, variant, seed, state, step, total_steps, score,
+    wall_time_s, note. Raises UsageError (an RlpdError) when there is none."""
+    root = Path(path)
+    runs = require_run_dirs(root)
     rows = []
     for rd in runs:
         st = rd.read_status()
@@ -149,6 +162,8 @@ def status(path: str | Path = "results") -> list[dict[str, Any]]:
         state = st.get("state", "queued")
         error = str(st.get("error") or "").strip().splitlines()
         note = error[-1] if error and state != "done" else str(st.get("warning") or "")
+        if st.get("reused_from") and not note:
+            note = f"reused from {st['reused_from']} (same run id)"
         score = st.get("latest_score")
         rows.append({
             "run": str(rd.path.relative_to(root)), "task": (spec.get("task") or {}).get("name"),

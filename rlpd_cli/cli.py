@@ -15,13 +15,15 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from rlpd_cli.errors import RlpdError, SuiteError
+from rlpd_cli.errors import RlpdError, UsageError
 from rlpd_cli.output import cell_text, check_format, emit, show, to_json
 
-EXIT_CODES = ("Exit codes: 0 success; 1 an error of ours or a run that did not finish (failed / diverged; see "
-              "`rlpd status`); 2 a bad suite, --set, task name or command line; 130 interrupted (Ctrl-C: rerun "
-              "the same command to resume).")
-app = typer.Typer(help="RLPD experiment runner: suites of tasks x seeds x variants, run dirs, reports.",
+EXIT_CODES = ("Exit codes: 0 success; 1 a run failed or diverged (see `rlpd status`), or another error of ours; "
+              "2 a usage error: a bad suite, --set, option value, name or path; 3 runs still running in another "
+              "process, so not done (rerun with --wait, or see `rlpd status`); 130 interrupted (Ctrl-C or "
+              "SIGTERM: rerun the same command to resume). --debug (before or after the command) shows tracebacks.")
+app = typer.Typer(help="RLPD experiment runner: suites of tasks x seeds x variants, run dirs, reports. "
+                       "Every command, option and exit code: docs/cli.md.",
                   epilog=EXIT_CODES + " Shell completion: rlpd --install-completion.",
                   no_args_is_help=True, add_completion=True, pretty_exceptions_enable=False)
 data_app = typer.Typer(help="Offline datasets: list, download, import, generate.", no_args_is_help=True)
@@ -32,6 +34,25 @@ err_console = Console(stderr=True, soft_wrap=True)
 EMBEDDED_SUITES = Path(__file__).resolve().parent.parent / "suites"
 QUICKSTART = EMBEDDED_SUITES / "quickstart.yaml"
 _debug = {"on": False}
+EXIT_STILL_RUNNING = 3
+
+
+def _flags_take_no_value() -> None:
+    """typer 0.29 prints a type next to every flag (`--force <bool>`), as if it took a value: print none."""
+    from typer.core import TyperOption
+
+    shown = TyperOption.display_type_rich
+    if getattr(shown, "_rlpd", False):
+        return
+
+    def display_type_rich(self, ctx):
+        return None if self.is_flag else shown(self, ctx)
+
+    display_type_rich._rlpd = True
+    TyperOption.display_type_rich = display_type_rich
+
+
+_flags_take_no_value()
 
 
 def _version(value: bool) -> None:
@@ -43,7 +64,8 @@ def _version(value: bool) -> None:
 
 
 @app.callback()
-def _root(debug: Annotated[bool, typer.Option("--debug", help="Show Python tracebacks for errors.")] = False,
+def _root(debug: Annotated[bool, typer.Option("--debug", help="Show Python tracebacks for errors (also accepted "
+                                                              "after the command: rlpd run S --debug).")] = False,
           version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
                                                 help="Print the version and exit.")] = False):
     _debug["on"] = debug
@@ -84,6 +106,12 @@ def _complete_trackers(incomplete: str) -> list[str]:
     return _complete_list(list(TRACKERS), incomplete)
 
 
+def _complete_backends(incomplete: str) -> list[str]:
+    from rlpd_cli.preflight import BACKENDS
+
+    return [b for b in BACKENDS if b.startswith(incomplete)]
+
+
 def _seeds(value: str | None) -> int | list[int] | None:
     from rlpd_cli.plan import parse_seeds
 
@@ -98,25 +126,37 @@ def _csv(value: str | None) -> list[str] | None:
 SeedsOpt = Annotated[str | None, typer.Option(
     "--seeds", metavar="N|A-B|a,b", help="Seeds, overriding the suite's: a count N (0..N-1), a range A-B or a list "
     "a,b,c; --seeds 3-4 plans the same runs (same run ids) as the seed-3 and seed-4 runs of --seeds 5.")]
-TasksOpt = Annotated[str | None, typer.Option("--tasks", help="Comma-separated subset of the suite's tasks.",
-                                              autocompletion=_complete_tasks)]
-WorkersOpt = Annotated[int | None, typer.Option("--workers", help="Concurrent runs (default: CPU count).")]
-OutOpt = Annotated[Path, typer.Option("--out", help="Results root; runs land in OUT/<suite>/<task>/<variant>/.")]
-SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override a field: --set agent.utd=5 "
-                                                  "--set budget.steps=20000 (repeatable).")]
-DryOpt = Annotated[bool, typer.Option("--dry-run", help="Print the planned runs and stop; writes nothing.")]
+TasksOpt = Annotated[str | None, typer.Option("--tasks", metavar="a,b", help="Comma-separated subset of the "
+                                              "suite's tasks.", autocompletion=_complete_tasks)]
+WorkersOpt = Annotated[int | None, typer.Option("--workers", metavar="N", help="Concurrent runs, at least 1 "
+                                                "(default: the suite's, else one per CPU core).")]
+OutOpt = Annotated[Path, typer.Option("--out", metavar="DIR", help="Results root; runs land in "
+                                      "OUT/<suite>/<task>/<variant>/.")]
+SetOpt = Annotated[list[str] | None, typer.Option("--set", metavar="FIELD=VALUE", help="Override a field: --set "
+                                                  "agent.utd=5 --set budget.steps=20000 (repeatable; fields: "
+                                                  "`rlpd config`).")]
+DryOpt = Annotated[bool, typer.Option("--dry-run", help="Print the planned runs and stop, writing nothing: each "
+                                      "run's state (new, done, reused, resumes, running elsewhere), whether its "
+                                      "task's dataset is local, generated or missing (and the fix), and the "
+                                      "estimated time.")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Rerun finished runs (their old results are deleted).")]
-BackendOpt = Annotated[str | None, typer.Option("--backend", help="local | ray | slurm (default: the suite's).")]
-RayOpt = Annotated[str | None, typer.Option("--ray-address", help="Ray cluster address (default: start local).")]
+WaitOpt = Annotated[bool, typer.Option("--wait", help="A run another process is still running (e.g. a worker "
+                                       "left by a killed launcher): wait for it to finish, following its "
+                                       "progress, instead of exiting 3.")]
+BackendOpt = Annotated[str | None, typer.Option("--backend", metavar="local|ray|slurm", help="Where runs execute "
+                                                "(default: the suite's launcher.backend, else local).",
+                                                autocompletion=_complete_backends)]
+RayOpt = Annotated[str | None, typer.Option("--ray-address", metavar="ADDRESS", help="Ray cluster address "
+                                            "(default: start local).")]
 DownloadOpt = Annotated[bool, typer.Option("--download", help="Download missing Minari datasets first.")]
-LogOpt = Annotated[str | None, typer.Option("--log", help="Experiment trackers, comma-separated: wandb,tensorboard "
-                                            "(replaces the suite's logging.trackers; none = off). The CSVs stay "
-                                            "the record; a failing tracker only warns.",
-                                            autocompletion=_complete_trackers)]
+LogOpt = Annotated[str | None, typer.Option("--log", metavar="wandb,tensorboard|none", help=(
+    "Experiment trackers, comma-separated: wandb,tensorboard (replaces the suite's logging.trackers; none = off). "
+    "The CSVs stay the record; a failing tracker only warns."), autocompletion=_complete_trackers)]
 VideoOpt = Annotated[bool, typer.Option("--video", help="Render one evaluation episode to RUN/videos/step_<n>.mp4 "
                                         "at every evaluation (= --set budget.video_every=1).")]
-FormatOpt = Annotated[str, typer.Option("--format", help="table (never cuts names, also in a pipe), csv or json.")]
-SuiteArg = Annotated[Path, typer.Argument(help="Suite YAML, e.g. suites/quickstart.yaml",
+FormatOpt = Annotated[str, typer.Option("--format", metavar="table|csv|json", help="table (never cuts names, also "
+                                         "in a pipe), csv or json.")]
+SuiteArg = Annotated[Path, typer.Argument(metavar="SUITE", help="Suite YAML, e.g. suites/quickstart.yaml",
                                           autocompletion=_complete_suites)]
 
 
@@ -125,7 +165,8 @@ def run(
     suite_file: SuiteArg,
     seeds: SeedsOpt = None,
     tasks: TasksOpt = None,
-    variants: Annotated[str | None, typer.Option("--variants", help="Comma-separated subset of variants.")] = None,
+    variants: Annotated[str | None, typer.Option("--variants", metavar="a,b", help="Comma-separated subset of "
+                                                 "variants.")] = None,
     workers: WorkersOpt = None,
     out: OutOpt = Path("results"),
     set_: SetOpt = None,
@@ -136,28 +177,38 @@ def run(
     download: DownloadOpt = False,
     log: LogOpt = None,
     video: VideoOpt = False,
+    wait: WaitOpt = False,
 ) -> None:
-    """Run a suite: every task x variant x seed, skipping runs that already finished."""
+    """Run a suite: every task x variant x seed, skipping runs that already finished.
+
+    A run whose run id (a hash of its task, agent, budget and seed) finished anywhere under --out is not
+    trained again: in its own folder it is skipped, in another folder it is reused (copied in). A run that
+    another process is still running is left to it and reported (exit 3), or followed with --wait.
+    """
     from rlpd_cli import api
 
     suite = api.load_suite(suite_file, set_ or [], log=log, video=video)
     runs = api.plan(suite, out, seeds=_seeds(seeds), tasks=_csv(tasks), variants=_csv(variants))
     _execute(suite, runs, out, dry_run=dry_run, force=force, workers=workers, backend=backend,
-             ray_address=ray_address, download=download)
+             ray_address=ray_address, download=download, wait=wait, suite_file=suite_file)
 
 
 @app.command(epilog=EXIT_CODES)
 def ablate(
-    factor: Annotated[list[str], typer.Option("--factor", help="Factor to ablate (repeat for a grid); "
-                                              "see `rlpd factors`.", autocompletion=_complete_factors)],
-    suite_file: Annotated[Path | None, typer.Option("--suite", help="Suite YAML (default: the quickstart).",
-                                                    autocompletion=_complete_suites)] = None,
-    levels: Annotated[list[str] | None, typer.Option("--levels", help="Levels, comma-separated; with several "
-                                                     "factors: FACTOR=a,b (repeatable).")] = None,
+    factor: Annotated[list[str], typer.Option("--factor", metavar="NAME", help="Factor to ablate (repeat for a "
+                                              "grid); see `rlpd factors`.", autocompletion=_complete_factors)],
+    suite_arg: Annotated[Path | None, typer.Argument(metavar="SUITE", show_default=False, help=(
+        "Suite YAML (default: the quickstart); the same as --suite."), autocompletion=_complete_suites)] = None,
+    suite_file: Annotated[Path | None, typer.Option("--suite", metavar="SUITE", help="Suite YAML (default: the "
+                                                    "quickstart).", autocompletion=_complete_suites)] = None,
+    levels: Annotated[list[str] | None, typer.Option("--levels", metavar="a,b|FACTOR=a,b", help=(
+        "Levels, comma-separated; with several factors: FACTOR=a,b (repeatable).") )] = None,
     seeds: SeedsOpt = None,
     tasks: TasksOpt = None,
     workers: WorkersOpt = None,
-    out: OutOpt = Path("results"),
+    out: Annotated[Path, typer.Option("--out", metavar="DIR", help="Results root; ablation runs land in "
+                                      "OUT/ablations/<factor>/<suite>/<task>/<variant>/ (a run id finished "
+                                      "anywhere under OUT is reused).")] = Path("results"),
     set_: SetOpt = None,
     dry_run: DryOpt = False,
     force: ForceOpt = False,
@@ -166,38 +217,62 @@ def ablate(
     download: DownloadOpt = False,
     log: LogOpt = None,
     video: VideoOpt = False,
+    wait: WaitOpt = False,
 ) -> None:
-    """Ablate paper factors on a suite: each level becomes a variant of the suite's base agent."""
-    from rlpd_cli import api
+    """Ablate paper factors on a suite: each level becomes a variant of the suite's base agent.
 
-    suite = api.load_suite(suite_file or QUICKSTART, set_ or [], log=log, video=video)
+    Runs land in OUT/ablations/<factor>/<suite>/ (several factors: <a>+<b>), never in the suite's own
+    folder, so `rlpd report OUT/<suite>` shows the suite alone and `rlpd report OUT/ablations/<factor>` the
+    ablation. A level whose run id already finished under OUT (e.g. layernorm=on is the suite's rlpd
+    variant) is reused from there, not trained again.
+    """
+    from rlpd_cli import api, runner
+
+    if suite_arg is not None and suite_file is not None and suite_arg != suite_file:
+        raise UsageError(f"two suites given: {suite_arg} and --suite {suite_file}", hint="give one of them")
+    chosen = suite_arg or suite_file or QUICKSTART
+    suite = api.load_suite(chosen, set_ or [], log=log, video=video)
     table = api.ablation_variants(factor, levels or [])
-    runs = api.plan(suite, out, seeds=_seeds(seeds), tasks=_csv(tasks), variant_table=table)
+    runs = api.plan(suite, runner.ablation_root(out, factor), seeds=_seeds(seeds), tasks=_csv(tasks),
+                    variant_table=table)
     _execute(suite, runs, out, dry_run=dry_run, force=force, workers=workers, backend=backend,
-             ray_address=ray_address, download=download)
+             ray_address=ray_address, download=download, wait=wait, suite_file=chosen)
 
 
-def _execute(suite, runs, out: Path, **kw) -> None:
-    from rlpd_cli import runner
+def _execute(suite, runs, out: Path, *, suite_file: Path | None = None, **kw) -> None:
+    """Run (or, with dry_run, show) `runs`; `out` is the results root, searched for reusable runs."""
+    from rlpd_cli import preflight, runner
 
+    folder = runs[0].run_dir.path.parents[2] if runs else out / suite.name  # OUT[/ablations/F]/<suite>
     if kw.pop("dry_run"):
-        show(console, runner.plan_table(suite, runs, out, force=kw["force"]))
+        preflight.check_launch(suite, kw["backend"], kw["workers"])
+        table, notes = preflight.dry_run(suite, runs, out, force=kw["force"], download=kw["download"],
+                                         workers=kw["workers"] or suite.launcher.workers, suite_file=suite_file)
+        show(console, table)
+        for note in notes:
+            console.print(note, highlight=False)
         return
     command = "rlpd " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     result = runner.execute(suite, runs, out, console=console, **kw)
     console.print()
     show(console, runner.summary_table(result))
-    report_cmd = f"rlpd report {shlex.quote(str(out / suite.name))}"
+    report_cmd = f"rlpd report {shlex.quote(str(folder))}"
     if result.interrupted:
         console.print(f"[yellow]Interrupted.[/] Finished runs are kept; unfinished ones resume from their last "
                       f"checkpoint. Resume with the same command:\n  {command}")
         raise typer.Exit(130)
     _print_verdict(runs)
-    console.print(f"Results: [bold]{out / suite.name}[/]   Report: [bold]{report_cmd}[/]")
-    elsewhere = result.count(runner.ELSEWHERE)
-    if elsewhere:
-        console.print(f"{elsewhere} run(s) were taken over by another rlpd command on this results root and "
-                      f"finish there: [bold]rlpd status {shlex.quote(str(out))}[/]")
+    console.print(f"Results: [bold]{folder}[/]   Report: [bold]{report_cmd}[/]")
+    elsewhere = result.by_state.get(runner.ELSEWHERE, [])
+    if elsewhere:  # not done: say where they run, and do not exit 0 (a script would report half a run)
+        taken_over = [r for r in elsewhere if r not in result.found_running]  # not announced at the start
+        for line in preflight.elsewhere_lines(preflight.running_elsewhere(taken_over), out, wait=False):
+            console.print(line, highlight=False)
+        console.print(f"[yellow]{len(elsewhere)} run(s) not done[/]: still running in another process (above). "
+                      f"Rerun with --wait to wait for them; `rlpd status {shlex.quote(str(out))}` follows them.",
+                      highlight=False)
+        if result.ok:
+            raise typer.Exit(EXIT_STILL_RUNNING)
     if not result.ok:
         failed = [r for s in ("failed", "diverged") for r in result.by_state.get(s, [])]
         stopped = result.by_state.get("interrupted", [])
@@ -236,15 +311,38 @@ def _print_verdict(runs) -> None:
         console.print(f"Verdict: {escape(sentence)}")
 
 
-@app.command(epilog=EXIT_CODES)
-def validate(suite_file: SuiteArg, set_: SetOpt = None) -> None:
-    """Check a suite without running anything."""
+@app.command(epilog="Exit codes: 0 every suite given is valid; 2 one is not (each error is printed, one red "
+             "line and a hint per suite file).")
+def validate(
+    suite_file: Annotated[Path, typer.Argument(metavar="SUITE|DIR", help=(
+        "A suite YAML, or a directory: every *.yaml / *.yml suite in it."), autocompletion=_complete_suites)],
+    set_: SetOpt = None,
+) -> None:
+    """Check suites without running anything: the YAML, every field, task and variant, and the planned runs."""
     from rlpd_cli import runner
 
-    suite = runner.load(suite_file, set_ or [])
-    runs = runner.plan(suite, Path("results"))
-    console.print(f"[green]ok[/] {suite_file}: suite {suite.name!r}, {len(suite.tasks)} task(s), "
-                  f"{len(suite.variants)} variant(s), {len(suite.seed_list)} seed(s) -> {len(runs)} runs")
+    files = sorted(p for p in suite_file.iterdir() if p.suffix in (".yaml", ".yml")) if suite_file.is_dir() \
+        else [suite_file]
+    if not files:
+        raise UsageError(f"{suite_file}: no *.yaml suite files in this directory",
+                         hint="give a suite file, e.g. suites/quickstart.yaml, or a directory holding some")
+    bad = 0
+    for path in files:
+        try:
+            suite = runner.load(path, set_ or [])
+            runs = runner.plan(suite, Path("results"))
+        except RlpdError as exc:
+            if _debug["on"]:
+                raise
+            bad += 1
+            _print_error(exc)
+            continue
+        console.print(f"[green]ok[/] {path}: suite {suite.name!r}, {len(suite.tasks)} task(s), "
+                      f"{len(suite.variants)} variant(s), {len(suite.seed_list)} seed(s) -> {len(runs)} runs")
+    if len(files) > 1:
+        console.print(f"{len(files) - bad} of {len(files)} suite(s) valid")
+    if bad:
+        raise typer.Exit(2)
 
 
 @app.command(epilog=EXIT_CODES)
@@ -255,7 +353,10 @@ def status(
                                         "or running (Ctrl-C stops watching, never the runs).")] = False,
     interval: Annotated[float, typer.Option("--interval", min=0.2, help="Seconds between redraws.")] = 2.0,
 ) -> None:
-    """The state of every run below a results directory (works for any backend, while it runs too)."""
+    """The state of every run below a results directory (works for any backend, while it runs too).
+
+    A run whose worker outlived a killed launcher shows as running, with its step, until it ends.
+    """
     import time
 
     from rlpd_cli.api import status as status_rows
@@ -304,11 +405,17 @@ def tasks_cmd(fmt: FormatOpt = "table") -> None:
 
 @app.command("config")
 def config_cmd(fmt: FormatOpt = "table") -> None:
-    """Every agent field with its paper default, and the presets (json: both; csv: the fields)."""
-    from rlpd_cli.specs import ALGO_PRESETS, DOMAIN_PRESETS, IQL_DOMAIN_PRESETS, AgentConfig
+    """Every agent.* and budget.* field with its default (what --set and a suite's agent: / budget: take),
+    and the presets (json: all three; csv: the fields, with their section)."""
+    from rlpd_cli.specs import ALGO_PRESETS, DOMAIN_PRESETS, IQL_DOMAIN_PRESETS, AgentConfig, Budget
 
-    fields = [{"field": name, "default": f.default, "meaning": f.description or ""}
+    def meaning(text: str | None) -> str:  # the field docs name a Python table; a user sees the presets below
+        return (text or "").replace("(see ALGO_PRESETS)", "(the `algo:` presets, listed below)")
+
+    fields = [{"field": name, "default": f.default, "meaning": meaning(f.description)}
               for name, f in AgentConfig.model_fields.items()]
+    budget = [{"field": name, "default": f.default, "meaning": meaning(f.description)}
+              for name, f in Budget.model_fields.items()]
     presets = [{"preset": f"{kind}: {name}", "fields": values}
                for kind, table in (("preset", DOMAIN_PRESETS), ("algo", ALGO_PRESETS))
                for name, values in table.items()]
@@ -316,31 +423,40 @@ def config_cmd(fmt: FormatOpt = "table") -> None:
                 for name, values in IQL_DOMAIN_PRESETS.items()]
     fmt = check_format(fmt)
     if fmt == "json":
-        console.file.write(to_json({"fields": fields, "presets": presets}) + "\n")
+        console.file.write(to_json({"fields": fields, "budget": budget, "presets": presets}) + "\n")
         return
-    emit(console, fields, fmt, title="Agent fields (paper Table 1 defaults)", formatters={"default": repr})
-    if fmt == "table":
-        emit(console, presets, fmt, title="Presets (domain = Table 2; algo = named methods)",
-             formatters={"fields": lambda v: cell_text(v) or "(paper defaults)"})
+    if fmt == "csv":
+        emit(console, [{**f, "section": "agent"} for f in fields] + [{**f, "section": "budget"} for f in budget], fmt)
+        return
+    emit(console, fields, fmt, title="Agent fields: agent.<field> (paper Table 1 defaults)",
+         formatters={"default": repr})
+    emit(console, budget, fmt, title="Budget fields: budget.<field> (paper-scale defaults; suites set their own)",
+         formatters={"default": repr})
+    emit(console, presets, fmt, title="Presets (preset: = a domain's Table 2 switches; algo: = a named method)",
+         formatters={"fields": lambda v: cell_text(v) or "(paper defaults)"})
 
 
 @app.command()
 def factors(fmt: FormatOpt = "table") -> None:
-    """List ablation factors, their levels and what each changes."""
+    """List ablation factors, their levels and what each level changes."""
     from rlpd_cli.ablations import factor_table
 
-    emit(console, factor_table(), fmt, title="Ablation factors (rlpd ablate --factor NAME)")
+    emit(console, factor_table(), fmt, title="Ablation factors (rlpd ablate --factor NAME [--levels a,b])")
 
 
 @app.command()
 def report(
     results_dir: Annotated[Path, typer.Argument(help="A results directory (any level above run dirs).")],
-    out: Annotated[Path | None, typer.Option("--out", help="Where to write (default RESULTS_DIR/report).")] = None,
-    formats: Annotated[str, typer.Option("--formats", help="Figure formats, comma-separated: png,svg,pdf.")] = "png",
-    reference: Annotated[str, typer.Option("--reference", help="Variant for probability of improvement.")] = "rlpd",
-    fmt: Annotated[str, typer.Option("--format", help="Terminal summary: table, or csv / json (the rows of "
-                                     "summary.csv on stdout; warnings go to stderr).")] = "table",
-    label: Annotated[list[str] | None, typer.Option("--label", help=(
+    out: Annotated[Path | None, typer.Option("--out", metavar="DIR", help="Where to write (default "
+                                             "RESULTS_DIR/report).")] = None,
+    figures: Annotated[str | None, typer.Option("--figures", metavar="png,svg,pdf", help=(
+        "Figure file formats, comma-separated (default png).") )] = None,
+    formats: Annotated[str | None, typer.Option("--formats", hidden=True, help="Old name of --figures.")] = None,
+    reference: Annotated[str, typer.Option("--reference", metavar="VARIANT", help="Variant for probability of "
+                                           "improvement.")] = "rlpd",
+    fmt: Annotated[str, typer.Option("--format", metavar="table|csv|json", help="Terminal summary: table, or csv / "
+                                     "json (the rows of summary.csv on stdout; warnings go to stderr).")] = "table",
+    label: Annotated[list[str] | None, typer.Option("--label", metavar="VARIANT=NAME", help=(
         "VARIANT=NAME: the variant's name in figures, e.g. --label iql='Prior SoTA (IQL)'; wins over the "
         "variant's `label:` in the suite. Repeatable."))] = None,
 ) -> None:
@@ -349,21 +465,68 @@ def report(
     curves_domains.png is the paper's main figure per domain (every variant of the results, e.g. RLPD,
     SACfD, the prior SoTA and Online); offline pre-training (IQL) is drawn shaded at negative steps.
     """
-    from rlpd_cli.report import build_report
+    from rlpd_cli.api import require_run_dirs
+    from rlpd_cli.report import FORMATS, build_report
 
     names = {}
     for item in label or []:
         variant, sep, name = item.partition("=")
         if not sep or not variant.strip() or not name.strip():
-            raise RlpdError(f"--label {item!r}: expected VARIANT=NAME, e.g. --label iql='Prior SoTA (IQL)'")
+            raise UsageError(f"--label {item!r}: expected VARIANT=NAME", hint="e.g. --label iql='Prior SoTA (IQL)'")
         names[variant.strip()] = name.strip()
     fmt = check_format(fmt)
-    result = build_report(results_dir, out=out, formats=tuple(_csv(formats) or ["png"]), reference=reference,
+    if figures is not None and formats is not None and _csv(figures) != _csv(formats):
+        raise UsageError(f"--figures {figures} and --formats {formats}: --formats is --figures' old name",
+                         hint="give --figures only")
+    kinds = [k.lower().lstrip(".") for k in _csv(figures or formats) or ["png"]]
+    bad = [k for k in kinds if k not in FORMATS]
+    if bad:
+        raise UsageError(f"{'--formats' if formats else '--figures'} {','.join(kinds)}: unknown figure format "
+                         f"{bad[0]!r}",
+                         hint=f"use a comma-separated subset of {','.join(FORMATS)}")
+    require_run_dirs(results_dir)
+    result = build_report(results_dir, out=out, formats=tuple(kinds), reference=reference,
                           console=console if fmt == "table" else None, labels=names)
     if fmt != "table":
         for w in result.warnings:
             err_console.print(f"[yellow]warning:[/] {escape(w)}", highlight=False)
         emit(console, result.summary.to_dict("records"), fmt, columns=list(result.summary.columns))
+
+
+@app.command(epilog="Exit codes: 0 the quickstart can run here (warnings name optional features that cannot); "
+             "1 a check failed; 2 a usage error.")
+def doctor(fmt: Annotated[str, typer.Option("--format", metavar="text|json", help=(
+        "text: one line per check; json: {ok, checks: [{name, status, detail, hint}]} for scripts."))] = "text",
+) -> None:
+    """Can this machine run the quickstart, and what is missing? One line per check.
+
+    Checks: Python and packages (against the versions rlpd needs), CPU, JAX backend and devices, CUDA, MuJoCo
+    physics (the quickstart's env steps), MuJoCo GL (MUJOCO_GL renders a frame: videos and pixel suites), the
+    dataset store (writable, what is local), the quickstart's data, the compile cache, and each optional extra
+    (ray, slurm, wandb, tensorboard, video, download). ok / warn (an optional feature) / FAIL.
+    """
+    from rlpd_cli import doctor as doc
+
+    value = (fmt or "").strip().lower()
+    if value not in ("text", "json"):
+        raise UsageError(f"--format {fmt!r}: expected text or json", hint="e.g. rlpd doctor --format json")
+    checks = doc.run_checks()
+    report = doc.as_json(checks)
+    if value == "json":
+        console.file.write(to_json(report) + "\n")
+    else:
+        mark = {doc.OK: "[green]ok  [/]", doc.WARN: "[yellow]warn[/]", doc.FAIL: "[bold red]FAIL[/]"}
+        width = max(len(c.name) for c in checks)
+        for c in checks:
+            console.print(f"{mark[c.status]} {c.name:<{width}}  {escape(c.detail)}", highlight=False)
+            if c.hint and c.status != doc.OK:
+                console.print(f"     {'':<{width}}  [dim]-> {escape(c.hint)}[/]", highlight=False)
+        warned = sum(c.status == doc.WARN for c in checks)
+        console.print("The quickstart can run on this machine" + (f" ({warned} warning(s): optional features)."
+                                                                   if warned else ".") if report["ok"] else
+                      "[bold red]The quickstart cannot run here yet[/]: fix the FAIL line(s) above.")
+    if not report["ok"]:
+        raise typer.Exit(1)
 
 
 # -- rlpd data ... ---------------------------------------------------------------------------------------
@@ -384,7 +547,7 @@ def data_list() -> None:
 
 @data_app.command("download")
 def data_download(dataset_id: Annotated[str, typer.Argument(help="Minari dataset id, e.g. D4RL/antmaze/umaze-v1")]):
-    """Download a Minari dataset into the store (needs `pip install -e '.[download]'` and internet)."""
+    """Download a Minari dataset into the store (needs `pip install -e '.\\[download]'` and internet)."""
     from rlpd_cli.data.store import download_dataset
 
     path = download_dataset(dataset_id)
@@ -397,6 +560,10 @@ def data_import(path: Annotated[Path, typer.Argument(help=(
         "main/<domain_task>/<level>/64px/*.npz, or one 64px folder)."))]):
     """Copy a dataset you already have into the store."""
     from rlpd_cli.data.store import import_dataset
+
+    if not path.exists():
+        raise UsageError(f"{path}: no such file or directory",
+                         hint="give a Minari dataset directory, a D4RL .hdf5 file or a V-D4RL folder")
 
     dataset_id = import_dataset(str(path))
     console.print(f"[green]imported[/] {path} as {dataset_id}")
@@ -457,7 +624,8 @@ def data_train_behaviour(
     policies: Annotated[Path | None, typer.Option("--policies", help=(
         "Where the chosen medium/expert policies, the medium-replay buffer and BODY.json go: default "
         "WORK_DIR/policies. rlpd_cli/data/policies is where the shipped ones live.") )] = None,
-    seed: Annotated[int, typer.Option("--seed")] = 0,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of SAC and its env (same seed, same policies on one "
+                                                  "CPU).")] = 0,
     eval_every: Annotated[int, typer.Option("--eval-every", min=1, help="Env steps between evaluations "
                                                                        "(and checkpoints).")] = 5_000,
     start_training: Annotated[int, typer.Option("--start-training", min=0, help="Uniform random steps before "
@@ -500,6 +668,20 @@ def _stop_like_ctrl_c(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+def _print_error(exc: RlpdError) -> None:
+    err_console.print(f"[bold red]error:[/] {escape(exc.message)}", highlight=False)
+    if exc.hint:
+        err_console.print(f"  [yellow]hint:[/] {escape(exc.hint)}", highlight=False)
+
+
+def _debug_anywhere(args: list[str]) -> list[str]:
+    """`rlpd run S --debug` as `rlpd --debug run S`: --debug is accepted after the command too (not after --)."""
+    end = args.index("--") if "--" in args else len(args)
+    if "--debug" not in args[:end]:
+        return args
+    return ["--debug", *(a for i, a in enumerate(args) if i >= end or a != "--debug")]
+
+
 def main() -> None:
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
     # `kill`, a scheduler's preemption and a launcher started with `nohup ... &` (which the shell starts with
@@ -507,14 +689,28 @@ def main() -> None:
     # leaving them running unsupervised.
     signal.signal(signal.SIGTERM, _stop_like_ctrl_c)
     try:
-        app(prog_name="rlpd")
+        app(args=_debug_anywhere(sys.argv[1:]), prog_name="rlpd")
     except RlpdError as exc:
         if _debug["on"]:
-            raise
-        err_console.print(f"[bold red]error:[/] {escape(exc.message)}", highlight=False)
-        if exc.hint:
-            err_console.print(f"  [yellow]hint:[/] {escape(exc.hint)}", highlight=False)
-        sys.exit(exc.exit_code if not isinstance(exc, SuiteError) else 2)
+            import traceback
+
+            traceback.print_exc()
+        _print_error(exc)
+        sys.exit(exc.exit_code)
     except KeyboardInterrupt:
         err_console.print("[yellow]interrupted[/]")
         sys.exit(130)
+
+
+def _reflow_help(*apps: typer.Typer) -> None:
+    """A command's docstring is wrapped at 120 columns in the source: let the terminal wrap each paragraph
+    (typer keeps the line breaks of every paragraph after the first, which wraps badly at 80 and 100)."""
+    import inspect
+
+    for one in apps:
+        for info in one.registered_commands:
+            text = info.help or inspect.getdoc(info.callback) or ""
+            info.help = "\n\n".join(" ".join(p.split()) for p in inspect.cleandoc(text).split("\n\n"))
+
+
+_reflow_help(app, data_app)

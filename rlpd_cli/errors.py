@@ -17,6 +17,12 @@ class RlpdError(Exception):
         return self.message if not self.hint else f"{self.message}\n  hint: {self.hint}"
 
 
+class UsageError(RlpdError):
+    """A bad command line: an unknown option value, a path that is not there, a folder without runs."""
+
+    exit_code = 2
+
+
 class SuiteError(RlpdError):
     """A suite file (or a --set override) is malformed or names something unknown."""
 
@@ -31,6 +37,12 @@ class TaskError(RlpdError):
 
 class DatasetError(RlpdError):
     """A dataset is missing, corrupt, empty, or does not match its env."""
+
+
+class DatasetNameError(DatasetError):
+    """A dataset or body name, or a dataset path, given on the command line that does not exist (usage: 2)."""
+
+    exit_code = 2
 
 
 class RunFailed(RlpdError):

@@ -23,7 +23,7 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
-from rlpd_cli.errors import RlpdError
+from rlpd_cli.errors import UsageError
 
 FORMATS = ("table", "csv", "json")
 FORMAT_HELP = ("Output format: table (human; never cuts names, also in a pipe), csv or json (the same rows, "
@@ -34,7 +34,7 @@ _WIDE = 100_000  # wider than any row: a non-terminal table takes its natural wi
 def check_format(fmt: str) -> str:
     value = (fmt or "").strip().lower()
     if value not in FORMATS:
-        raise RlpdError(f"--format {fmt!r}: expected one of {', '.join(FORMATS)}", hint="e.g. --format json")
+        raise UsageError(f"--format {fmt!r}: expected one of {', '.join(FORMATS)}", hint="e.g. --format json")
     return value
 
 
@@ -45,6 +45,8 @@ def show(console: Console, renderable: Any) -> None:
             column.overflow = "fold"
             column.no_wrap = False
     if console.is_terminal:
+        if isinstance(renderable, Table):
+            _keep_words_whole(renderable, console.width)
         console.print(renderable)
         return
     # The same console (its file, recording, colours), only wider while this table is drawn.
@@ -54,6 +56,18 @@ def show(console: Console, renderable: Any) -> None:
         console.print(renderable)
     finally:
         console.__dict__["_width"] = saved
+
+
+def _keep_words_whole(table: Table, width: int) -> None:
+    """In a terminal, a column is no narrower than its longest word (`backup_entropy=true`), so cells wrap
+    between words; only a word longer than a third of the terminal (a long path) is still folded."""
+    cap = max(8, width // 3)
+    for column in table.columns:
+        cells = [column.header, *column.cells]
+        words = [w for c in cells for w in (c.plain if isinstance(c, Text) else str(c)).split()]
+        longest = max((len(w) for w in words), default=0)
+        if 0 < longest <= cap:
+            column.min_width = max(column.min_width or 0, longest)
 
 
 def emit(console: Console, rows: Sequence[dict[str, Any]], fmt: str, *, title: str | None = None,

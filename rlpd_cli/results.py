@@ -9,7 +9,9 @@
         worker.log    the worker's stdout/stderr
 
 The directory name carries the run id (a hash of the resolved config and seed), so a changed config is a
-new directory and a finished one is never overwritten.
+new directory and a finished one is never overwritten. A run id finished in one folder is not trained again
+in another under the same results root: `adopt_finished` gives the new folder its own run.json and the
+finished run's record, and status.json names the source (`reused_from`).
 """
 
 from __future__ import annotations
@@ -199,12 +201,88 @@ class CsvLog:
 
 
 def find_run_dirs(root: Path) -> Iterator[RunDir]:
-    """Every directory under root holding a run.json, in sorted order (report, status)."""
+    """Every directory under root holding a run.json, in sorted order (report, status, progress, the API).
+
+    A walk, not a glob, because it runs while workers write (issue 27): it never descends below a run
+    directory, so not into a checkpoint that a save is renaming away (checkpoint.tmp -> checkpoint), nor
+    through a big buffer's folders; and an entry that vanishes or cannot be read mid-walk is skipped.
+    """
     root = Path(root)
-    for spec in sorted(root.rglob(RUN_JSON)):
-        if CHECKPOINT_DIR in spec.parts:
-            continue
-        yield RunDir(spec.parent)
+    if _is_run_dir(root):
+        yield RunDir(root)
+        return
+    yield from _walk_run_dirs(root)
+
+
+def _walk_run_dirs(folder: Path) -> Iterator[RunDir]:
+    try:
+        with os.scandir(folder) as entries:
+            names = sorted(e.name for e in entries if _is_dir(e))
+    except OSError:  # gone, not a directory, or unreadable: nothing below it
+        return
+    for name in names:
+        path = folder / name
+        if _is_run_dir(path):
+            yield RunDir(path)
+        elif name not in _CHECKPOINT_NAMES and not path.is_symlink():  # as rglob: no symlinked descent
+            yield from _walk_run_dirs(path)
+
+
+_CHECKPOINT_NAMES = frozenset({CHECKPOINT_DIR, f"{CHECKPOINT_DIR}.prev", f"{CHECKPOINT_DIR}.tmp"})
+
+
+def _is_dir(entry: os.DirEntry) -> bool:
+    try:
+        return entry.is_dir()
+    except OSError:
+        return False
+
+
+def _is_run_dir(path: Path) -> bool:
+    try:
+        return (path / RUN_JSON).is_file()
+    except OSError:
+        return False
+
+
+def run_id_of(path: Path) -> str:
+    """The run id a run directory's name carries (`seed_<k>-<run_id>`)."""
+    return Path(path).name.rpartition("-")[2]
+
+
+_NOT_COPIED = (RUN_JSON, STATUS_JSON, LOCK_FILE, CHECKPOINT_DIR, f"{CHECKPOINT_DIR}.prev", f"{CHECKPOINT_DIR}.tmp")
+
+
+def adopt_finished(source: RunDir, target: RunDir, spec: RunSpec) -> None:
+    """Make `target` the finished run `spec` by taking `source`'s record: a run with the same run id (the
+    same task, agent, budget and seed) that finished under another folder, e.g. an ablation's baseline level.
+
+    `target` gets its own run.json (its suite, variant and factor levels, so the report labels it as this
+    plan's run) and the source's logs and videos, hard-linked where the filesystem allows (done runs are
+    never appended to) and copied otherwise; status.json is the source's, plus `reused_from`. Checkpoints
+    and the lock are not taken. Built beside `target` and renamed into place, replacing an unfinished run.
+    """
+    import shutil
+
+    def link_or_copy(src: str, dst: str) -> None:
+        try:
+            os.link(src, dst)
+        except OSError:
+            shutil.copy2(src, dst)
+
+    tmp = target.path.with_name(f".{target.path.name}.reuse-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    shutil.copytree(source.path, tmp, ignore=shutil.ignore_patterns(*_NOT_COPIED), copy_function=link_or_copy)
+    staged = RunDir(tmp)
+    staged.write_spec(spec)
+    status = source.read_status()
+    status.pop("pid", None)
+    _atomic_write(tmp / STATUS_JSON, json.dumps({**status, "state": "done", "reused_from": str(source.path.resolve())},
+                                                indent=2))
+    if target.path.exists():
+        shutil.rmtree(target.path)
+    target.path.parent.mkdir(parents=True, exist_ok=True)
+    os.replace(tmp, target.path)
 
 
 def _atomic_write(path: Path, text: str) -> None:

@@ -16,6 +16,8 @@ from rich.table import Table
 from rlpd_cli.errors import SuiteError
 from rlpd_cli.launch import ELSEWHERE, LaunchResult, launch, local_backend, ray_backend, slurm_backend
 from rlpd_cli.plan import PlannedRun, Variant, plan_suite
+from rlpd_cli.preflight import check_launch, elsewhere_lines, free_cpus, reusable, running_elsewhere
+from rlpd_cli.results import adopt_finished
 from rlpd_cli.specs import Suite, load_suite
 
 
@@ -25,6 +27,13 @@ def load(path: Path, overrides: list[str]) -> Suite:
 
 def plan(suite: Suite, out: Path, **kw) -> list[PlannedRun]:
     return plan_suite(suite, Path(out), **kw)
+
+
+def ablation_root(out: Path, factors: list[str]) -> Path:
+    """Where `rlpd ablate` plans its runs: OUT/ablations/<factor>[+<factor>...]/, so that a suite's own
+    folder (OUT/<suite>/) and its report hold only the suite's variants. A level whose run id finished
+    elsewhere under OUT (the suite's baseline) is reused from there (preflight.reusable)."""
+    return Path(out) / "ablations" / "+".join(dict.fromkeys(factors))
 
 
 def ablation_variants(factors: list[str], levels: list[str]) -> dict[str, Variant]:
@@ -82,28 +91,43 @@ def progress_callback(console: Console, description: str) -> Iterator[Callable[[
 
 def execute(suite: Suite, runs: list[PlannedRun], out: Path, *, console: Console, force: bool = False,
             workers: int | None = None, backend: str | None = None, ray_address: str | None = None,
-            download: bool = False) -> LaunchResult:
-    todo = [r for r in runs if force or not r.done]
+            download: bool = False, wait: bool = False, root: Path | None = None) -> LaunchResult:
+    """Check the launch settings, reuse runs whose run id finished elsewhere under `root` (default `out`),
+    make the datasets local, then launch what is left. A run another process is running is left to it and
+    reported (with `wait`, followed to its end)."""
+    name = check_launch(suite, backend, workers)  # before any dataset is generated or fetched
+    root = Path(out if root is None else root)
+    busy = running_elsewhere(runs)
+    for line in elsewhere_lines(busy, root, wait):
+        console.print(line)
+    reused = [] if force else reusable(runs, root, exclude=[b.run for b in busy])
+    for run, source in reused:
+        adopt_finished(source, run.run_dir, run.spec)
+    if reused:
+        console.print(f"[dim]{len(reused)} run(s) reused: the same run id (config and seed) finished in another "
+                      f"folder under {root} (--force trains them again)[/]")
+    busy_paths = {b.run.run_dir.path for b in busy}
+    todo = [r for r in runs if (force or not r.done) and r.run_dir.path not in busy_paths]
     if todo:
         ensure_datasets(todo, console, download=download)
-    name = backend or suite.launcher.backend
-    workers = workers or suite.launcher.workers or default_workers(name)
+    cpus = free_cpus(busy) if name == "local" and busy else None  # leave the busy runs' cores to them
+    workers = workers or suite.launcher.workers or (len(cpus) if cpus else default_workers(name))
     if name == "local":
-        chosen = local_backend(workers)
+        chosen = local_backend(workers, cpus)
     elif name == "ray":
         chosen = ray_backend(workers, ray_address or suite.launcher.ray_address)
-    elif name == "slurm":
-        chosen = slurm_backend(workers, Path(out) / ".submitit", dict(suite.launcher.slurm))
     else:
-        raise SuiteError(f"--backend {name!r}: expected local, ray or slurm")
-    skipped = len(runs) - len(todo)
-    if skipped:
+        chosen = slurm_backend(workers, root / ".submitit", dict(suite.launcher.slurm))
+    skipped = sum(1 for r in runs if r.done and r.run_dir.path not in busy_paths) - len(reused)
+    if skipped and not force:
         console.print(f"[dim]{skipped} finished run(s) skipped (same config and seed already done; "
                       f"--force reruns them)[/]")
     if todo:
         console.print(f"Running {len(todo)} run(s) of suite [bold]{suite.name}[/] on {name} "
                       f"with {min(workers, len(todo))} worker(s)")
-    return launch(runs, chosen, force=force, console=console)
+    result = launch(runs, chosen, force=force, console=console, wait=wait)
+    result.reused = [run for run, _ in reused]
+    return result
 
 
 @dataclass(frozen=True)
@@ -169,21 +193,6 @@ def default_workers(backend: str) -> int:
     return os.cpu_count() or 1
 
 
-def plan_table(suite: Suite, runs: list[PlannedRun], out: Path, force: bool = False) -> Table:
-    """The dry run's plan; with `force`, finished runs show as rerun (their results would be deleted)."""
-    table = Table(title=f"Suite {suite.name}: {len(runs)} planned run(s) (dry run: nothing written)",
-                  caption=f"run dirs are relative to {Path(out) / suite.name}")
-    for col in ("task", "variant", "seed", "steps", "run dir", "state"):
-        table.add_column(col, overflow="fold")
-    for run in runs:
-        state = run.state
-        table.add_row(run.spec.task.name, run.spec.variant, str(run.spec.seed), f"{run.spec.budget.steps:,}",
-                      str(run.run_dir.path.relative_to(Path(out) / suite.name)),
-                      state if state != "done" else
-                      "[yellow]done (rerun: --force)[/]" if force else "[green]done (skip)[/]")
-    return table
-
-
 def summary_table(result: LaunchResult) -> Table:
     table = Table(title="Summary")
     table.add_column("state")
@@ -191,8 +200,11 @@ def summary_table(result: LaunchResult) -> Table:
     for state in ("done", "failed", "diverged", "interrupted", "queued", "running", ELSEWHERE):
         if result.count(state):
             table.add_row(state, str(result.count(state)))
-    if result.skipped:
-        table.add_row("skipped (already done)", str(len(result.skipped)))
+    done_before = len(result.skipped) - len(result.reused)
+    if result.reused:
+        table.add_row("reused (same run id, done in another folder)", str(len(result.reused)))
+    if done_before:
+        table.add_row("skipped (already done)", str(done_before))
     return table
 
 

@@ -356,3 +356,121 @@ def test_verdict_says_whether_the_best_variants_ci_is_clear_of_the_others(tmp_pa
     assert runner.verdict([r for r in runs if r.spec.variant != "sacfd"])[1] == [
         "pointmaze-medium: rlpd beats online (its 95 % CI lies above theirs, 5 seeds)"]
     assert len(clear) == 2
+
+
+def test_a_rerun_after_the_launcher_was_sigkilled_says_the_run_is_still_running_and_can_wait_for_it(
+        tmp_path, minari_store):
+    """A launcher killed outright (SIGKILL: the OOM killer, a closed `nohup` terminal, a preemption) cannot stop
+    its workers: they outlive it and train on (by design: nothing is lost). The same command again used to
+    print `skipped (already done) 1` and exit 0 while the run was at step ~7k of 20k; it must name the pid and
+    the step and exit 3, never count the run done, and with --wait follow it to its end."""
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "rlpd_cli", "run", str(tiny_suite(tmp_path, steps=2400)), "--out", str(out)]
+    launcher = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    running = _wait_for(lambda: next((s for s in statuses(out).values()
+                                      if s.get("state") == "running" and s.get("step", 0) > 150), None))
+    launcher.kill()
+    launcher.wait()
+    (rd,) = find_run_dirs(out)
+    assert rd.is_locked()  # its worker lives on
+
+    rerun = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env={**os.environ, "COLUMNS": "200"})
+    assert rerun.returncode == 3, rerun.stdout + rerun.stderr
+    text = " ".join(rerun.stdout.split())
+    assert "1 run still running in another process, not done" in text and f"pid {running['pid']}" in text
+    assert "/ 2,400)" in text and "rerun with --wait" in text and "rlpd status" in text
+    assert "skipped (already done)" not in text and "Verdict" not in text and "Traceback" not in rerun.stderr
+    status = rd.read_status()
+    if status["state"] == "running":  # (a fast machine may have finished it meanwhile)
+        assert 150 < status["step"] < 2400 and rd.is_locked()
+
+    waited = subprocess.run([*cmd, "--wait"], capture_output=True, text=True, timeout=600)
+    assert waited.returncode == 0, waited.stdout + waited.stderr
+    assert rd.read_status()["state"] == "done" and not rd.is_locked()
+    assert list(pd.read_csv(rd.path / "eval.csv")["step"]) == list(range(0, 2401, 150))
+
+
+def test_waiting_for_a_run_whose_other_worker_dies_records_it_failed_so_a_rerun_resumes_it(tmp_path, minari_store):
+    """`--wait` on a run whose worker (not this launcher's) then dies without recording a result: it is failed,
+    with why, so the next command resumes it from its checkpoint instead of leaving it `running` forever."""
+    from rlpd_cli.launch import launch
+
+    suite = runner.load(tiny_suite(tmp_path, steps=200), [])
+    (run,) = runner.plan(suite, tmp_path / "out")
+    run.run_dir.write_spec(run.spec)
+    run.run_dir.update_status(state="running", step=120, total_steps=200, pid=999_999)
+    holder = subprocess.Popen([sys.executable, "-c", "import fcntl, sys, time; f = open(sys.argv[1], 'ab'); "
+                               "fcntl.flock(f, fcntl.LOCK_EX); print('locked', flush=True); time.sleep(3)",
+                               str(run.run_dir.path / ".lock")], stdout=subprocess.PIPE, text=True)
+    assert holder.stdout.readline().strip() == "locked"
+    started = []
+    result = launch([run], lambda todo, view: started.extend(todo) or True, console=Console(file=io.StringIO()),
+                    wait=True)
+    holder.wait()
+    assert started == [] and result.found_running == [run]
+    assert result.count("failed") == 1 and not result.ok
+    assert "ended without recording a result" in run.run_dir.read_status()["error"]
+
+
+def test_finding_run_dirs_never_fails_while_checkpoints_are_renamed(tmp_path):
+    """A save renames checkpoint.tmp into place while `rlpd status` / `report` walk the tree: the walk used to
+    descend into it and raise FileNotFoundError (5 in 178k scans; once a failed full test suite)."""
+    import shutil
+    import threading
+
+    from rlpd_cli.results import find_run_dirs
+
+    run = tmp_path / "s" / "t" / "v" / "seed_0-abc"
+    run.mkdir(parents=True)
+    (run / "run.json").write_text("{}")
+    stop = threading.Event()
+
+    def save_forever() -> None:  # what Checkpoint.save does, as fast as it can
+        while not stop.is_set():
+            tmp = run / "checkpoint.tmp"
+            (tmp / "deeper").mkdir(parents=True)
+            (tmp / "loop.json").write_text("{}")
+            shutil.rmtree(run / "checkpoint.prev", ignore_errors=True)
+            if (run / "checkpoint").exists():
+                os.replace(run / "checkpoint", run / "checkpoint.prev")
+            os.replace(tmp, run / "checkpoint")
+
+    saver = threading.Thread(target=save_forever)
+    saver.start()
+    try:
+        for _ in range(3000):  # the old rglob failed about 20 times in 3000 scans of this tree
+            assert [rd.path for rd in find_run_dirs(tmp_path)] == [run]
+    finally:
+        stop.set()
+        saver.join()
+    assert [rd.path for rd in find_run_dirs(run)] == [run]  # a run dir itself
+    assert list(find_run_dirs(tmp_path / "gone")) == []
+
+
+def test_status_and_results_never_fail_while_a_real_run_saves_continuously(tmp_path, minari_store):
+    """The same, against a real worker checkpointing every 5 env steps: status, status --watch, report and the
+    Python API read the tree all the way through the run."""
+    from rlpd_cli import api
+
+    path = tiny_suite(tmp_path, steps=300)
+    path.write_text(path.read_text().replace("checkpoint_every: 100", "checkpoint_every: 5"))
+    out = tmp_path / "out"
+    launcher = subprocess.Popen([sys.executable, "-m", "rlpd_cli", "run", str(path), "--out", str(out)],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    scans = while_saving = 0
+    try:
+        while launcher.poll() is None:
+            if not out.exists() or not list(find_run_dirs(out)):
+                time.sleep(0.05)
+                continue
+            (row,) = api.status(out)
+            if row["step"] > 0:
+                api.load_results(out)
+            scans += 1
+            while_saving += row["state"] == "running" and row["step"] > 100  # saves every 5 steps from here
+    finally:
+        output, _ = launcher.communicate(timeout=300)
+    assert launcher.returncode == 0, output
+    assert while_saving > 10, (scans, while_saving)
+    ((_, status),) = statuses(out).items()
+    assert status["state"] == "done"

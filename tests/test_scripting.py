@@ -42,9 +42,10 @@ def test_factors_and_config_formats_carry_the_same_rows():
     assert {"preset": "preset: antmaze", "fields": {"num_min_qs": 1, "backup_entropy": False, "num_layers": 3}} \
         in config["presets"]
     as_csv = list(csv.DictReader(io.StringIO(rlpd("config", "--format", "csv").stdout)))
-    assert [r["field"] for r in as_csv] == list(fields)
+    assert [r["field"] for r in as_csv if r["section"] == "agent"] == list(fields)
+    assert [r["field"] for r in as_csv if r["section"] == "budget"] == [f["field"] for f in config["budget"]]
     bad = rlpd("tasks", "--format", "yaml")
-    assert bad.returncode == 1 and "expected one of table, csv, json" in bad.stderr
+    assert bad.returncode == 2 and "expected one of table, csv, json" in bad.stderr  # a usage error (issue 27)
 
 
 def test_dry_run_in_a_pipe_prints_whole_run_dirs(tmp_path, minari_store):

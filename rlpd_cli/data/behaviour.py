@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from rlpd_cli.errors import DatasetError
+from rlpd_cli.errors import DatasetError, DatasetNameError
 
 # The shipped behaviour policies; $RLPD_BEHAVIOUR_POLICIES points the registry at another such dir (e.g. the
 # --policies of your own `rlpd data train-behaviour hopper`), read when the tasks are resolved.
@@ -89,7 +89,7 @@ def resolve_body(name: str, env_id: str | None = None) -> Body:
         known = BODIES.get(name)
         return Body(name, env_id, known.train_steps if known else 200_000, float("nan"), float("nan"))
     if name not in BODIES:
-        raise DatasetError(f"no behaviour body named {name!r}",
+        raise DatasetNameError(f"no behaviour body named {name!r}",
                            hint=f"bodies: {', '.join(BODIES)}; for your own env give --env ENV_ID")
     return BODIES[name]
 

@@ -36,7 +36,7 @@ from rlpd_cli.data.vd4rl import (
     resolve_vd4rl,
     where_looked_vd4rl,
 )
-from rlpd_cli.errors import DatasetError
+from rlpd_cli.errors import DatasetError, DatasetNameError
 
 HDF5_SUFFIXES = (".hdf5", ".h5")
 
@@ -268,7 +268,7 @@ def import_dataset(path: str, dataset_id: str | None = None) -> str:
     The source is read once first, so a corrupt file fails here, not in a run."""
     src = Path(path).expanduser()
     if not src.exists():
-        raise DatasetError(f"{src}: no such file or directory", hint="give a Minari dataset directory or a .hdf5 file")
+        raise DatasetNameError(f"{src}: no such file or directory", hint="give a Minari dataset directory or a .hdf5 file")
     if src.is_dir() and minari_data_path(src) is None and find_64px_folders(src):
         return ", ".join(import_vd4rl(src, datasets_root()))
     if src.is_file():
@@ -311,7 +311,7 @@ def generate_dataset(name: str, progress: Callable[[int, int], None] | None = No
     spec = find_embedded(name)
     if spec is None:
         names = ", ".join(d.name for d in all_embedded().values())
-        raise DatasetError(f"no embedded dataset named {name!r}", hint=f"embedded datasets: {names}")
+        raise DatasetNameError(f"no embedded dataset named {name!r}", hint=f"embedded datasets: {names}")
     return generate_spec(spec, progress, force)
 
 

@@ -3,6 +3,13 @@
 Every backend (local subprocesses, Ray, Slurm via submitit) starts the same worker,
 `python -m rlpd_cli.worker RUN_DIR`, and every backend is watched the same way: by reading each run's
 status.json. So progress, failure isolation and the summary are written once, here.
+
+Workers may outlive their launcher, by design. A local worker runs in its own session, so a terminal's
+Ctrl-C reaches only the launcher, which then stops its workers at a checkpoint (SIGTERM does the same); a
+launcher killed outright (SIGKILL: the OOM killer, a preemption) cannot, and its workers train on to the end
+and record their result: nothing is lost. The worker holds its run's lock (RunDir.acquire) while it lives,
+so the next launch on that results root knows the run is still running (ELSEWHERE), says where and how far,
+and with `wait` follows it; a run is counted done only when its status.json says done.
 """
 
 from __future__ import annotations
@@ -30,24 +37,38 @@ ELSEWHERE = "running elsewhere"
 
 @dataclass
 class LaunchResult:
-    skipped: list[PlannedRun] = field(default_factory=list)
+    skipped: list[PlannedRun] = field(default_factory=list)  # finished before this launch (status says done)
     by_state: dict[str, list[PlannedRun]] = field(default_factory=dict)
     interrupted: bool = False
+    reused: list[PlannedRun] = field(default_factory=list)  # taken from a finished run with the same run id
+    found_running: list[PlannedRun] = field(default_factory=list)  # another process was running them at start
 
     def count(self, state: str) -> int:
         return len(self.by_state.get(state, []))
 
     @property
     def ok(self) -> bool:
+        """Nothing failed, diverged or was interrupted (runs left to another process are not failures)."""
         return not self.interrupted and all(s in ("done", ELSEWHERE) for s in self.by_state if self.by_state[s])
 
+    @property
+    def complete(self) -> bool:
+        """Every planned run's status says done (none is still running in another process)."""
+        return self.ok and not self.count(ELSEWHERE)
 
-def prepare(runs: list[PlannedRun], force: bool) -> tuple[list[PlannedRun], list[PlannedRun]]:
-    """Write run.json for every run to execute. Finished runs are skipped unless --force (which clears them)."""
-    todo, skipped = [], []
+
+def prepare(runs: list[PlannedRun], force: bool) -> tuple[list[PlannedRun], list[PlannedRun], list[PlannedRun]]:
+    """Write run.json for every run to execute. Finished runs are skipped unless --force (which clears them);
+    a run whose worker is alive (another launcher's, or one a killed launcher left) is left to it.
+
+    Returns (todo, skipped: done, elsewhere: running in another process)."""
+    todo, skipped, elsewhere = [], [], []
     for run in runs:
-        if (run.done and not force) or run.run_dir.is_locked():
-            skipped.append(run)  # finished, or being run right now by another launcher
+        if run.run_dir.is_locked():
+            (skipped if run.done and not force else elsewhere).append(run)
+            continue
+        if run.done and not force:
+            skipped.append(run)
             continue
         if force and run.run_dir.path.exists():
             shutil.rmtree(run.run_dir.path)
@@ -55,7 +76,7 @@ def prepare(runs: list[PlannedRun], force: bool) -> tuple[list[PlannedRun], list
         # An interrupted or crashed run keeps its checkpoint and resumes from it.
         run.run_dir.update_status(state="queued", total_steps=run.spec.budget.steps)
         todo.append(run)
-    return todo, skipped
+    return todo, skipped, elsewhere
 
 
 def finalize(run_dir: RunDir, returncode: int | None, note: str = "") -> str:
@@ -93,21 +114,55 @@ Backend = Callable[[list[PlannedRun], ProgressView], bool]
 
 
 def launch(runs: list[PlannedRun], backend: Backend, *, force: bool = False,
-           console: Console | None = None) -> LaunchResult:
+           console: Console | None = None, wait: bool = False) -> LaunchResult:
+    """Run what is not done. A run another process is running (its worker holds the run's lock) is left to
+    it and counted as ELSEWHERE; with `wait`, the progress view follows it too until its worker ends, and
+    it is then counted by the state its status.json says."""
     console = console or Console()
-    todo, skipped = prepare(runs, force)
-    result = LaunchResult(skipped=skipped)
-    if todo:
-        view = ProgressView(todo, console)
+    todo, skipped, elsewhere = prepare(runs, force)
+    result = LaunchResult(skipped=skipped, found_running=elsewhere)
+    followed = elsewhere if wait else []
+    if todo or followed:
+        view = ProgressView(todo + followed, console)
         with view:
-            completed = backend(start_order(todo), view)
+            completed = backend(start_order(todo), view) if todo else True
+            if completed and followed:
+                completed = wait_for_others(followed, view)
         result.interrupted = not completed
-    for run in todo:
+    for run in todo + elsewhere:
         state = run.run_dir.state
         if state in ("queued", "running") and run.run_dir.is_locked():
-            state = ELSEWHERE  # another launcher on this results root took it over; it finishes it there
+            state = ELSEWHERE  # another process (launcher, or a killed launcher's worker) is running it
+        elif run in elsewhere and state in ("queued", "running"):
+            state = record_lost_worker(run.run_dir)
         result.by_state.setdefault(state, []).append(run)
     return result
+
+
+WAIT_POLL_S = 0.5
+
+
+def wait_for_others(runs: list[PlannedRun], view: ProgressView) -> bool:
+    """Until no worker holds these runs' locks (their workers belong to another process); False on Ctrl-C,
+    which stops the waiting only: those workers are not this launcher's to stop."""
+    try:
+        while any(run.run_dir.is_locked() for run in runs):
+            view.refresh()
+            time.sleep(WAIT_POLL_S)
+    except KeyboardInterrupt:
+        return False
+    return True
+
+
+def record_lost_worker(run_dir: RunDir) -> str:
+    """A run another process was running whose worker ended without recording a result (killed): failed,
+    and the next launch resumes it from its last checkpoint."""
+    status = run_dir.read_status()
+    pid = status.get("pid")
+    run_dir.update_status(state="failed", finished_at=time.time(), error=(
+        f"its worker{f' (pid {pid})' if pid else ''}, started by another rlpd command, ended without recording a "
+        "result (killed?); rerun the same command to resume it from its last checkpoint"))
+    return "failed"
 
 
 def start_order(runs: list[PlannedRun]) -> list[PlannedRun]:
