@@ -409,12 +409,9 @@ def config_cmd(fmt: FormatOpt = "table") -> None:
     and the presets (json: all three; csv: the fields, with their section)."""
     from rlpd_cli.specs import ALGO_PRESETS, DOMAIN_PRESETS, IQL_DOMAIN_PRESETS, AgentConfig, Budget
 
-    def meaning(text: str | None) -> str:  # the field docs name a Python table; a user sees the presets below
-        return (text or "").replace("(see ALGO_PRESETS)", "(the `algo:` presets, listed below)")
-
-    fields = [{"field": name, "default": f.default, "meaning": meaning(f.description)}
+    fields = [{"field": name, "default": f.default, "meaning": f.description or ""}
               for name, f in AgentConfig.model_fields.items()]
-    budget = [{"field": name, "default": f.default, "meaning": meaning(f.description)}
+    budget = [{"field": name, "default": f.default, "meaning": f.description or ""}
               for name, f in Budget.model_fields.items()]
     presets = [{"preset": f"{kind}: {name}", "fields": values}
                for kind, table in (("preset", DOMAIN_PRESETS), ("algo", ALGO_PRESETS))

@@ -112,7 +112,7 @@ class AgentConfig(_Model):
 
     algo: Literal["rlpd", "sacfd", "sac_offline", "sac_ln_offline", "online", "sac", "iql_finetune", "bc"] = Field(
         "rlpd", description=(
-            "Named method preset applied on top of the suite's agent (see ALGO_PRESETS). iql_finetune: IQL "
+            "Named method preset applied on top of the suite's agent (the `algo:` presets `rlpd config` lists). iql_finetune: IQL "
             "pre-trained offline for budget.pretrain_steps, then fine-tuned online (Kostrikov et al. 2022); "
             "bc: behaviour cloning on the offline data (budget.steps counts its gradient steps)."))
     preset: Literal["locomotion", "antmaze", "adroit", "dmc_pixels"] | None = Field(
