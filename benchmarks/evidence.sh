@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Reproduces the evidence in docs/results.md with the project's own commands (~5 h on 2 CPU cores for sections 1-5: 10 x 3 quickstart seeds,
-# the batch-256 baseline, 4 x 5 hypothesis seeds at 8k steps, 3 x 5 prior-SoTA seeds; section 6 adds ~7.5 core-hours, ~3.7 h on 2 cores;
+# the batch-256 baseline, 4 x 5 hypothesis seeds at 8k steps, 3 x 5 prior-SoTA seeds; section 6 adds ~7.5 core-hours, ~3.7 h on 2 cores, plus ~4 core-hours for the Hopper SAC comparison of 6b;
 # section 7 (pixels) ~11 core-hours, ~5.5 h on 2 cores).
 # Each experiment gets its own results root so that each report holds exactly one comparison.
 set -euo pipefail
@@ -26,6 +26,14 @@ rlpd run suites/prior-sota.yaml --out "$OUT/prior-sota"
 python benchmarks/collapse_stats.py "$OUT/prior-sota"
 
 # 6. Real MuJoCo bodies on D4RL-style data made here (issue 13; docs/results.md section 6).
+# 6b: plain SAC on Hopper with the official init, 5 seeds (~3 core-hours), and the official learner in the same
+# loop (needs a clone of github.com/ikostrikov/rlpd in OFFICIAL; skipped without one); the old-init reference SAC.
+rlpd run suites/hopper-sac.yaml --variants sac --out "$OUT/hopper"
+if [ -n "${OFFICIAL:-}" ]; then
+  python benchmarks/official_parity.py --official "$OFFICIAL" --suite suites/hopper-sac.yaml --variants sac --seeds 3 \
+    --out "$OUT/hopper"
+fi
+python benchmarks/seed_curves.py "$OUT/hopper" --value episode_return --steps 20000,40000,60000,80000,100000
 python benchmarks/reference_sac.py --env Hopper-v5 --steps 60000 --seed 0   # 6b: an independent SAC, 21 min
 rlpd run suites/locomotion-cpu.yaml --out "$OUT/locomotion"          # 25 runs, 84 core-minutes
 rlpd run suites/locomotion-cpu.yaml --set "tasks=[halfcheetah-medium-gen]" --variants rlpd,iql,sacfd,bc --seeds 5 \
@@ -55,6 +63,6 @@ rlpd run suites/pixels.yaml --variants rlpd,online --seeds 1 --set agent.utd=1 -
   --set budget.eval_every=2000 --set budget.checkpoint_every=2000 --out "$OUT/pixels-utd1"
 python benchmarks/pixel_q_bound.py "$OUT/pixels" "$OUT/pixels-utd1"
 
-for d in main main-b256 collapse layernorm sampling prior-sota locomotion medium narrow utd-wall pixels; do
+for d in main main-b256 collapse layernorm sampling prior-sota hopper locomotion medium narrow utd-wall pixels; do
   rlpd report "$OUT/$d" --out "$OUT/$d/report"
 done
