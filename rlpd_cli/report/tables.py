@@ -54,12 +54,21 @@ def _iqm(row: pd.Series) -> str:
     return f"{_num(row['iqm'])} [{_num(row['iqm_lo'])}, {_num(row['iqm_hi'])}]"
 
 
-def _last3(row: pd.Series) -> str:
-    if not math.isfinite(row["last3_iqm"]):
+def _point_ci(row: pd.Series, key: str, fmt=_num) -> str:
+    """`row[key]` with its CI (`key_lo`, `key_hi`): "x [lo, hi]", "x (no CI)" or "–" when there is no value."""
+    if not math.isfinite(row[key]):
         return "–"
-    if not math.isfinite(row["last3_iqm_lo"]):
-        return f"{_num(row['last3_iqm'])} (no CI)"
-    return f"{_num(row['last3_iqm'])} [{_num(row['last3_iqm_lo'])}, {_num(row['last3_iqm_hi'])}]"
+    if not math.isfinite(row[f"{key}_lo"]):
+        return f"{fmt(row[key])} (no CI)"
+    return f"{fmt(row[key])} [{fmt(row[f'{key}_lo'])}, {fmt(row[f'{key}_hi'])}]"
+
+
+def _share(value: float) -> str:
+    return f"{value:.2f}"
+
+
+def _last3(row: pd.Series) -> str:
+    return _point_ci(row, "last3_iqm")
 
 
 def _fell_back(row: pd.Series) -> str:
@@ -69,16 +78,11 @@ def _fell_back(row: pd.Series) -> str:
     count = f"{int(row['n_fell_back'])} of {int(row['n_online'])}"
     if not math.isfinite(row["fell_back_lo"]):
         return f"{count} (no CI)"
-    return f"{count}: {row['fell_back']:.2f} [{row['fell_back_lo']:.2f}, {row['fell_back_hi']:.2f}]"
+    return f"{count}: {_point_ci(row, 'fell_back', _share)}"
 
 
 def _gap(row: pd.Series) -> str:
-    if not math.isfinite(row["final_minus_best"]):
-        return "–"
-    if not math.isfinite(row["final_minus_best_lo"]):
-        return f"{_num(row['final_minus_best'])} (no CI)"
-    return (f"{_num(row['final_minus_best'])} [{_num(row['final_minus_best_lo'])}, "
-            f"{_num(row['final_minus_best_hi'])}]")
+    return _point_ci(row, "final_minus_best")
 
 
 def _solved(row: pd.Series) -> str:
@@ -90,11 +94,7 @@ def _solved(row: pd.Series) -> str:
 
 
 def _poi(row: pd.Series) -> str:
-    if not math.isfinite(row["poi"]):
-        return "–"
-    if not math.isfinite(row["poi_lo"]):
-        return f"{row['poi']:.2f} (no CI)"
-    return f"{row['poi']:.2f} [{row['poi_lo']:.2f}, {row['poi_hi']:.2f}]"
+    return _point_ci(row, "poi", _share)
 
 
 def display_frame(summary: pd.DataFrame, reference: str | None, threshold: float) -> pd.DataFrame:
