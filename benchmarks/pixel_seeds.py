@@ -38,17 +38,10 @@ def run_rows(roots: list[Path], machine: str, task: str = TASK) -> pd.DataFrame:
     failed and diverged runs and superseded configs are left out (its warnings are printed), runs still in
     progress count with the evaluations they have. A row's date is its run's last status update.
     """
-    from rlpd_cli.errors import RlpdError
-    from rlpd_cli.report.collect import collect
+    from seed_curves import collected  # the sibling benchmark: collect each root, print its warnings
 
     frames = []
-    for root in roots:
-        try:
-            got = collect(root)
-        except RlpdError as exc:
-            raise SystemExit(f"pixel_seeds.py: {exc}") from None
-        for warning in got.warnings:
-            print(f"warning: {warning}", file=sys.stderr)
+    for got in collected(roots, "pixel_seeds.py"):
         evals = got.evals[got.evals["task"] == task] if not got.evals.empty else got.evals
         if evals.empty:
             continue

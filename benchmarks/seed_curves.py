@@ -15,26 +15,31 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 
-def load(roots: list[Path], task: str | None, value: str) -> pd.DataFrame:
+def collected(roots: list[Path], script: str) -> Iterator[Any]:
+    """`rlpd_cli.report.collect` of each root, its warnings on stderr; a root it cannot read ends the script."""
     from rlpd_cli.errors import RlpdError
     from rlpd_cli.report.collect import collect
 
-    frames = []
     for root in roots:
         try:
             got = collect(root)
         except RlpdError as exc:
-            raise SystemExit(f"seed_curves.py: {exc}") from None
+            raise SystemExit(f"{script}: {exc}") from None
         for warning in got.warnings:
             print(f"warning: {warning}", file=sys.stderr)
-        frames.append(got.evals)
-    evals = pd.concat(frames, ignore_index=True)
+        yield got
+
+
+def load(roots: list[Path], task: str | None, value: str) -> pd.DataFrame:
+    evals = pd.concat([got.evals for got in collected(roots, "seed_curves.py")], ignore_index=True)
     if evals.empty:
         raise SystemExit("seed_curves.py: no evaluations under the roots given")
     if task is not None:

@@ -142,3 +142,29 @@ def test_pixel_seeds_merges_run_dirs_over_the_record_and_uses_the_reports_estima
     assert row["rlpd"]["iqm"] == bootstrap_ci([rlpd], reps=200)
     assert row["p_rlpd_gt_online"] == poi_ci([rlpd], [online], reps=200)
     assert row["p_rlpd_gt_online"].point == 1.0
+
+
+def test_seed_curves_tables_every_seed_and_the_reports_iqm(tmp_path, capsys):
+    """benchmarks/seed_curves.py: per seed the value at the chosen steps and its best with the step; per variant
+    and step the IQM with the report's CI; diverged runs left out as the report leaves them; one task only."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import seed_curves
+
+    from rlpd_cli.report.stats import bootstrap_ci
+    from rlpd_cli.report.synthetic import write_run
+
+    for seed, scores in enumerate([[0, 90, 10], [0, 20, 30], [5, 40, 80]]):
+        write_run(tmp_path, "s", "hopper", "sac", seed, [0, 1000, 2000], scores)
+    write_run(tmp_path, "s", "hopper", "sac", 3, [0, 1000, 2000], [0, 99, 99], state="diverged")
+    evals = seed_curves.load([tmp_path], None, "episode_return")  # write_run: return = 10 x score
+    seeds = seed_curves.per_seed(evals, [1000, 2000])
+    assert seeds["seed"].tolist() == [0, 1, 2]
+    assert seeds["@2,000"].tolist() == [100.0, 300.0, 800.0]
+    assert list(zip(seeds["best"], seeds["best step"], strict=True)) == [(900.0, 1000), (300.0, 2000), (800.0, 2000)]
+    agg = seed_curves.aggregate(evals, [2000])
+    ci = bootstrap_ci([np.array([100.0, 300.0, 800.0])], "iqm")
+    assert agg["IQM"].tolist() == [ci.point] and agg["IQM 95% CI"].tolist() == [f"[{ci.lo:.0f}, {ci.hi:.0f}]"]
+    write_run(tmp_path, "s", "walker", "sac", 0, [0], [1.0])
+    with pytest.raises(SystemExit, match="several tasks"):
+        seed_curves.load([tmp_path], None, "score")
+    assert len(seed_curves.load([tmp_path], "walker", "score")) == 1
