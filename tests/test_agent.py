@@ -238,7 +238,7 @@ def _kernels(params) -> dict[str, np.ndarray]:
 
 
 def test_default_init_is_the_officials_xavier_uniform_in_every_dense():
-    """Issue 24, on Hopper's shapes (obs 17, act 6, 2 × 256): U(±√(6/(fan_in+fan_out))) in every Dense of actor
+    """Issue 24, on HalfCheetah's shapes (obs 17, act 6, 2 × 256): U(±√(6/(fan_in+fan_out))) in every Dense of actor
     and critic (ensemble members initialised apart), as the reference's default_init; the old he_normal is
     3.5-4× wider in the first layer and saturates an untrained actor's tanh."""
     obs_dim, act_dim = 17, 6
