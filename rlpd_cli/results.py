@@ -250,7 +250,7 @@ def run_id_of(path: Path) -> str:
     return Path(path).name.rpartition("-")[2]
 
 
-_NOT_COPIED = (RUN_JSON, STATUS_JSON, LOCK_FILE, CHECKPOINT_DIR, f"{CHECKPOINT_DIR}.prev", f"{CHECKPOINT_DIR}.tmp")
+_NOT_COPIED = frozenset({RUN_JSON, STATUS_JSON, LOCK_FILE, *_CHECKPOINT_NAMES})
 
 
 def adopt_finished(source: RunDir, target: RunDir, spec: RunSpec) -> None:
