@@ -28,8 +28,8 @@ import learner_throughput as lt  # noqa: E402  (sets XLA_FLAGS from --xla-flags 
 import optax  # noqa: E402
 
 from rlpd_cli.agents import create_agent, sac  # noqa: E402
+from rlpd_cli.agents.config import AgentConfig  # noqa: E402
 from rlpd_cli.agents.networks import sample_tanh_normal  # noqa: E402
-from rlpd_cli.specs import AgentConfig  # noqa: E402
 
 
 def interleaved_ms(parts: dict[str, tuple], rounds: int, calls: int) -> dict[str, float]:

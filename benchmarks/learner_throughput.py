@@ -45,7 +45,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from rlpd_cli.agents import create_agent, sac  # noqa: E402
-from rlpd_cli.specs import AgentConfig  # noqa: E402
+from rlpd_cli.agents.config import AgentConfig  # noqa: E402
 
 # (obs_dim, act_dim, AgentConfig overrides). Paper Table 1 + Table 2; "sac" is the algo preset "sac".
 CONFIGS: dict[str, tuple[int, int, dict]] = {

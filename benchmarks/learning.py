@@ -56,7 +56,7 @@ def run_seed(seed: int, args: argparse.Namespace, core: int | None) -> dict:
     import gymnasium as gym
 
     from rlpd_cli.agents import create_agent, eval_actions, sample_actions, update
-    from rlpd_cli.specs import resolve_agent
+    from rlpd_cli.agents.config import resolve_agent
 
     config = resolve_agent([{"algo": "sac", "hidden_dim": args.hidden_dim, "num_layers": args.num_layers,
                              "batch_size": args.batch_size}])

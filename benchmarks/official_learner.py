@@ -32,8 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from rlpd_cli.agents.config import SAC_FAMILY_ALGOS, AgentConfig
 from rlpd_cli.errors import RlpdError, UsageError
-from rlpd_cli.specs import SAC_FAMILY_ALGOS, AgentConfig
 
 LEARNER_FILES = ("rlpd/agents/sac/sac_learner.py", "rlpd/agents/drq/drq_learner.py")
 TFP_HINT = ("pip install --pre tfp-nightly  (0.26.0.dev20261128 imports on jax 0.10.2; the latest release, "

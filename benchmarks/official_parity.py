@@ -71,7 +71,7 @@ class Case:
 
 
 def cases(tiny: bool) -> dict[str, Case]:
-    from rlpd_cli.specs import AgentConfig
+    from rlpd_cli.agents.config import AgentConfig
 
     width, batch, obs, act = (32, 16, 5, 3) if tiny else (256, 256, 17, 6)
     side, frames, pixel_batch = (32, 3, 8) if tiny else (64, 9, 32)
@@ -354,7 +354,7 @@ def decay_masks(off: ol.Official, tiny: bool) -> list[dict[str, Any]]:
 
 def as_is(off: ol.Official, tiny: bool) -> list[dict[str, str]]:
     """What of the official code runs here without the FrozenDict setting, and the DrQ target on a subset."""
-    from rlpd_cli.specs import AgentConfig
+    from rlpd_cli.agents.config import AgentConfig
 
     c = cases(tiny)
     subset = dataclasses.replace(c["pixels"], config=AgentConfig(**{**c["pixels"].config.model_dump(),

@@ -167,7 +167,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     from benchmarks.learner_throughput import CONFIGS, random_batch
     from rlpd_cli.agents import create_agent, sac
-    from rlpd_cli.specs import AgentConfig
+    from rlpd_cli.agents.config import AgentConfig
 
     obs_dim, act_dim, overrides = CONFIGS["pixels"]
     config = AgentConfig(**{**overrides, "batch_size": args.batch_size})

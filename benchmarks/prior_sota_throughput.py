@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from rlpd_cli import agents  # noqa: E402
-from rlpd_cli.specs import resolve_agent  # noqa: E402
+from rlpd_cli.agents.config import resolve_agent  # noqa: E402
 
 OBS, ACT = 8, 2  # PointMaze: observation 4 + achieved goal 2 + desired goal 2; 2 actions
 

@@ -18,8 +18,8 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from rlpd_cli.agents.config import DOMAIN_PRESETS, SAC_FAMILY_ALGOS, resolve_agent
 from rlpd_cli.errors import SuiteError
-from rlpd_cli.specs import DOMAIN_PRESETS, SAC_FAMILY_ALGOS, resolve_agent
 
 
 @dataclass(frozen=True)

@@ -407,7 +407,8 @@ def tasks_cmd(fmt: FormatOpt = "table") -> None:
 def config_cmd(fmt: FormatOpt = "table") -> None:
     """Every agent.* and budget.* field with its default (what --set and a suite's agent: / budget: take),
     and the presets (json: all three; csv: the fields, with their section)."""
-    from rlpd_cli.specs import ALGO_PRESETS, DOMAIN_PRESETS, IQL_DOMAIN_PRESETS, AgentConfig, Budget
+    from rlpd_cli.agents.config import ALGO_PRESETS, DOMAIN_PRESETS, IQL_DOMAIN_PRESETS, AgentConfig
+    from rlpd_cli.specs import Budget
 
     fields = [{"field": name, "default": f.default, "meaning": f.description or ""}
               for name, f in AgentConfig.model_fields.items()]

@@ -8,9 +8,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rlpd_cli.agents.config import resolve_agent
 from rlpd_cli.errors import SuiteError
 from rlpd_cli.results import RunDir, run_dir_for
-from rlpd_cli.specs import RunSpec, Suite, resolve_agent, resolve_budget, seed_list, split_variant
+from rlpd_cli.specs import RunSpec, Suite, resolve_budget, seed_list, split_variant
 
 # A variant: agent field overrides, plus the ablation factor levels it stands for (empty for plain variants).
 Variant = tuple[dict[str, Any], dict[str, str]]

@@ -1,13 +1,8 @@
-"""Suite specs: the pydantic models read from YAML, and the paper's defaults.
+"""Suite specs: the pydantic models read from YAML (`Suite`, `TaskEntry`, `Budget`, `RunSpec`), loading with
+file:line errors, and the run-id hash.
 
-The paper's Table 1 (RLPD hyperparameters) and Table 2 (per-domain switches) live here and nowhere else.
-An agent config is resolved in layers, later layers winning:
-
-    Table 1 defaults < domain preset (Table 2) < suite `agent:` < task `agent:` < algo preset < variant < --set
-
-Algo presets (`algo: sacfd`, ...) come after the suite's base agent on purpose: a variant that says
-`{algo: sacfd}` means "make this SACfD", while the fields an algo does not touch (widths, learning rates)
-still come from the suite.
+The agent's fields, the paper's defaults and presets are `rlpd_cli.agents.config` (re-exported here, so
+`from rlpd_cli.specs import AgentConfig` keeps working); this module adds how a suite layers them.
 """
 
 from __future__ import annotations
@@ -19,65 +14,14 @@ from pathlib import Path
 from typing import Any, ClassVar, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, Field, ValidationError, field_validator
 
+from rlpd_cli.agents.config import (
+    AgentConfig,
+    ConfigModel,
+    resolve_agent,
+)
 from rlpd_cli.errors import SuiteError
-
-# ---------------------------------------------------------------------------------------------------------
-# The paper's defaults
-# ---------------------------------------------------------------------------------------------------------
-
-# Table 2: CDQ (num_min_qs 2 vs 1), entropy in the backup, 2 vs 3 layer MLPs.
-DOMAIN_PRESETS: dict[str, dict[str, Any]] = {
-    "locomotion": {"num_min_qs": 2, "backup_entropy": True, "num_layers": 2},
-    "antmaze": {"num_min_qs": 1, "backup_entropy": False, "num_layers": 3},
-    "adroit": {"num_min_qs": 2, "backup_entropy": False, "num_layers": 3},
-    # + the reference pixel config (docs/pixels.md): the D4PG conv encoder, E 10, UTD 1, initial alpha 0.1.
-    "dmc_pixels": {"num_min_qs": 1, "backup_entropy": False, "num_layers": 2, "encoder": "d4pg",
-                   "ensemble_size": 10, "utd": 1, "init_temperature": 0.1},
-}
-
-# Methods the paper compares, as nothing but named configs (Sec. 5, Figs. 1, 3, 10-11).
-ALGO_PRESETS: dict[str, dict[str, Any]] = {
-    "rlpd": {},
-    # SAC from demonstrations: offline data copied into the replay buffer, uniform sampling.
-    "sacfd": {"buffer": "initialize", "ensemble_size": 2, "num_min_qs": 2, "critic_layer_norm": False, "utd": 1},
-    # SAC + symmetric sampling, without and with LayerNorm (paper Fig. 3).
-    "sac_offline": {"buffer": "symmetric", "offline_ratio": 0.5, "ensemble_size": 2, "num_min_qs": 2,
-                    "critic_layer_norm": False, "utd": 1},
-    "sac_ln_offline": {"buffer": "symmetric", "offline_ratio": 0.5, "ensemble_size": 2, "num_min_qs": 2,
-                       "critic_layer_norm": True, "utd": 1},
-    # RLPD's architecture with no offline data.
-    "online": {"buffer": "symmetric", "offline_ratio": 0.0},
-    # Plain online SAC (Haarnoja et al.): the sanity baseline.
-    "sac": {"buffer": "symmetric", "offline_ratio": 0.0, "ensemble_size": 2, "num_min_qs": 2,
-            "critic_layer_norm": False, "utd": 1, "backup_entropy": True},
-    # The paper's "prior SoTA" (Fig. 1): IQL + fine-tuning (Kostrikov, Nair, Levine 2022), a twin-Q critic
-    # without LayerNorm, one update per step, offline data kept in the replay buffer (rlpd_cli/agents/iql.py).
-    # kernel_init: he_normal for IQL and BC, whose reference (the official IQL code) initialises with
-    # orthogonal(√2), of the same per-entry variance; xavier_uniform is the official RLPD code's (networks.py).
-    "iql_finetune": {"buffer": "initialize", "ensemble_size": 2, "num_min_qs": 2, "critic_layer_norm": False,
-                     "utd": 1, "kernel_init": "he_normal"},
-    # Behaviour cloning: IQL's Gaussian policy by maximum likelihood on the offline data (agents/bc.py).
-    "bc": {"buffer": "initialize", "utd": 1, "kernel_init": "he_normal"},
-}
-
-# IQL's per-domain hyperparameters, applied when algo is iql_finetune and `preset` names the domain.
-# Source: the official code, github.com/ikostrikov/implicit_q_learning configs/ (antmaze_finetune_config.py:
-# expectile 0.9, temperature 10, no lr decay; mujoco_config.py: 0.7, 3.0; kitchen_config.py, also used for
-# Adroit: 0.7, 0.5, dropout 0.1), train_finetune.py (AntMaze reward r - 1, which our AntMaze tasks already
-# apply; locomotion rewards times 1000 / (max - min dataset episode return)); paper Appendix B.
-IQL_DOMAIN_PRESETS: dict[str, dict[str, Any]] = {
-    "antmaze": {"expectile": 0.9, "awr_beta": 10.0},
-    "locomotion": {"expectile": 0.7, "awr_beta": 3.0, "reward_return_scale": True},
-    "adroit": {"expectile": 0.7, "awr_beta": 0.5, "actor_dropout": 0.1},
-}
-# Algorithms with an offline pre-training phase (budget.pretrain_steps), and those that never touch the env
-# except to evaluate (budget.steps counts gradient steps for them).
-PRETRAINING_ALGOS = ("iql_finetune",)
-OFFLINE_ONLY_ALGOS = ("bc",)
-# The algos sac.py learns: the ones ablation factors (RLPD's knobs: sampling, CDQ, LayerNorm, ...) apply to.
-SAC_FAMILY_ALGOS = tuple(a for a in ALGO_PRESETS if a not in (*PRETRAINING_ALGOS, *OFFLINE_ONLY_ALGOS))
 
 # Fields added after run ids were first published: left out of the run-id hash while at their default, so
 # every run planned before they existed keeps its id (and is not rerun). Add new AgentConfig / Budget /
@@ -103,146 +47,8 @@ def with_legacy_values(section: str, dumped: dict[str, Any]) -> dict[str, Any]:
     return {**LEGACY_VALUES.get(section, {}), **dumped}
 
 
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
-
-class AgentConfig(_Model):
-    """Every hyperparameter of the learner. Defaults are the paper's Table 1."""
-
-    algo: Literal["rlpd", "sacfd", "sac_offline", "sac_ln_offline", "online", "sac", "iql_finetune", "bc"] = Field(
-        "rlpd", description=(
-            "Named method preset applied on top of the suite's agent (the `algo:` presets `rlpd config` lists). iql_finetune: IQL "
-            "pre-trained offline for budget.pretrain_steps, then fine-tuned online (Kostrikov et al. 2022); "
-            "bc: behaviour cloning on the offline data (budget.steps counts its gradient steps)."))
-    preset: Literal["locomotion", "antmaze", "adroit", "dmc_pixels"] | None = Field(
-        None, description="Per-domain switches of the paper's Table 2 (CDQ, entropy backup, depth).")
-
-    # Design choice 3: a large ensemble with a high update-to-data ratio.
-    ensemble_size: int = Field(10, ge=1, le=100, description="Number of critics E in the ensemble.")
-    num_min_qs: int = Field(2, ge=1, le=100, description=(
-        "Z: size of the random critic subset whose minimum forms the target (2 = clipped double Q)."))
-    utd: int = Field(20, ge=1, le=1000, description="Critic gradient steps per environment step (G).")
-    # Design choice 2: LayerNorm in the critic.
-    critic_layer_norm: bool = Field(True, description="Dense -> LayerNorm -> ReLU in every critic hidden layer.")
-    critic_dropout: float = Field(0.0, ge=0.0, lt=1.0, description=(
-        "DroQ-style dropout rate in the critic (paper Fig. 9); 0 disables it."))
-    critic_weight_decay: float = Field(0.0, ge=0.0, le=1.0, description=(
-        "AdamW weight decay of the critic, on the leaves weight_decay_mask names (paper Fig. 9 uses 0.01)."))
-    weight_decay_mask: Literal["official", "kernels"] = Field("official", description=(
-        "Critic leaves critic_weight_decay decays. official (the reference's decay_mask_fn): all but biases, "
-        "LayerNorm scales included; kernels: Dense kernels only (rlpd until 2026-12-18)."))
-    backup_entropy: bool = Field(True, description="Add -gamma * alpha * log pi(a'|s') to the TD target.")
-    num_layers: int = Field(2, ge=1, le=8, description="Hidden layers in actor and critic MLPs (paper: 2 or 3).")
-    hidden_dim: int = Field(256, ge=1, le=4096, description="Units per hidden layer.")
-    kernel_init: Literal["xavier_uniform", "he_normal"] = Field("xavier_uniform", description=(
-        "Init of every Dense kernel (actor, critic, value, pixel latent). xavier_uniform: the official RLPD "
-        "code's; he_normal: truncated N(0, 2/fan_in), rlpd until 2026-12-18, kept by iql_finetune and bc "
-        "(closer to the official IQL's orthogonal(sqrt 2)). Conv kernels are xavier_uniform either way."))
-
-    # Design choice 1: symmetric sampling.
-    buffer: Literal["symmetric", "initialize"] = Field("symmetric", description=(
-        "'symmetric': separate online and offline buffers mixed by offline_ratio in every batch; "
-        "'initialize': offline data copied into the replay buffer and sampled uniformly (SACfD)."))
-    offline_ratio: float = Field(0.5, ge=0.0, le=1.0, description=(
-        "Fraction of every batch drawn from offline data: exactly round(ratio * batch_size) rows."))
-    batch_size: int = Field(256, ge=2, le=65536, description="Total batch size N (Table 1: 128 online + 128 offline).")
-
-    discount: float = Field(0.99, gt=0.0, le=1.0, description="Discount gamma.")
-    tau: float = Field(0.005, gt=0.0, le=1.0, description="Polyak (EMA) rate of the target critics, rho.")
-    actor_lr: float = Field(3e-4, gt=0.0, le=1.0, description="Adam learning rate of the actor.")
-    critic_lr: float = Field(3e-4, gt=0.0, le=1.0, description="Adam learning rate of the critics.")
-    temp_lr: float = Field(3e-4, gt=0.0, le=1.0, description="Adam learning rate of the temperature.")
-    init_temperature: float = Field(1.0, gt=0.0, le=100.0, description="Initial entropy temperature alpha.")
-    target_entropy: float | None = Field(None, description="Target entropy; None means -dim(A)/2 (Table 1).")
-    # Pixels (rlpd_cli/agents/encoders.py). Added after run ids existed: left out of the run id at its default.
-    encoder: Literal["none", "d4pg"] = Field("none", description=(
-        "Observation encoder: 'none' (state vectors) or 'd4pg' (conv trunk shared by actor and critic, "
-        "trained by the critic only, random-shift augmentation; pixel tasks)."))
-
-    # IQL (algo: iql_finetune). Defaults: the official code's mujoco_config.py; `preset` applies the
-    # per-domain values of IQL_DOMAIN_PRESETS (github.com/ikostrikov/implicit_q_learning, configs/).
-    expectile: float = Field(0.7, gt=0.0, lt=1.0, description=(
-        "IQL: expectile tau of the value regression V(s) on min_i Q'_i(s,a) (0.5 = mean; official configs: "
-        "0.9 antmaze_finetune_config.py, 0.7 mujoco_config.py and kitchen_config.py)."))
-    awr_beta: float = Field(3.0, ge=0.0, le=1000.0, description=(
-        "IQL: inverse temperature beta of the policy extraction weights exp(beta * (Q - V)) (official "
-        "'temperature': 10 antmaze, 3 mujoco, 0.5 kitchen/Adroit)."))
-    awr_max_weight: float = Field(100.0, gt=0.0, description=(
-        "IQL: advantage weights are clipped at this value (100 in the official actor.py)."))
-    value_lr: float = Field(3e-4, gt=0.0, le=1.0, description="IQL: Adam learning rate of V (official 3e-4).")
-    actor_dropout: float = Field(0.0, ge=0.0, lt=1.0, description=(
-        "IQL: dropout in the policy MLP while it trains (official kitchen_config.py / Adroit: 0.1)."))
-    actor_lr_cosine_steps: int = Field(0, ge=0, description=(
-        "IQL: cosine-decay the actor learning rate to 0 over this many updates; 0 = constant (the official "
-        "offline default decays over 1e6 steps; its fine-tuning config antmaze_finetune_config.py does not)."))
-    reward_return_scale: bool = Field(False, description=(
-        "IQL: multiply training rewards (offline and online) by 1000 / (max - min episode return of the "
-        "dataset), as the official train_finetune.py does for locomotion."))
-
-    @model_validator(mode="after")
-    def _check(self) -> AgentConfig:
-        if self.num_min_qs > self.ensemble_size:
-            raise ValueError(f"num_min_qs ({self.num_min_qs}) must be <= ensemble_size ({self.ensemble_size})")
-        if self.algo == "iql_finetune" and self.num_min_qs != self.ensemble_size:
-            raise ValueError(f"iql_finetune takes the minimum over all critics: num_min_qs ({self.num_min_qs}) "
-                             f"must equal ensemble_size ({self.ensemble_size})")
-        if self.algo in (*PRETRAINING_ALGOS, *OFFLINE_ONLY_ALGOS) and self.buffer != "initialize":
-            raise ValueError(f"{self.algo} keeps its offline data in the replay buffer: buffer must be 'initialize'")
-        if self.critic_dropout > 0 and not self.critic_layer_norm:
-            # DroQ pairs dropout with LayerNorm; without it the combination is not the paper's Fig. 9 arm.
-            raise ValueError("critic_dropout needs critic_layer_norm: true (DroQ uses dropout with LayerNorm)")
-        return self
-
-    @property
-    def offline_batch_size(self) -> int:
-        """Offline rows per batch under symmetric sampling (0 when the buffer is initialized)."""
-        if self.buffer == "initialize":
-            return 0
-        return int(round(self.offline_ratio * self.batch_size))
-
-    @property
-    def uses_offline_data(self) -> bool:
-        return self.buffer == "initialize" or self.offline_ratio > 0
-
-    @property
-    def pretrains(self) -> bool:
-        """Has an offline pre-training phase of budget.pretrain_steps gradient steps."""
-        return self.algo in PRETRAINING_ALGOS
-
-    @property
-    def offline_only(self) -> bool:
-        """Never steps the env except to evaluate; budget.steps counts its gradient steps."""
-        return self.algo in OFFLINE_ONLY_ALGOS
-
-
-def resolve_agent(base: list[dict[str, Any]], variant: dict[str, Any] | None = None,
-                  overrides: dict[str, Any] | None = None) -> AgentConfig:
-    """Merge raw agent dicts into one AgentConfig with presets expanded.
-
-    `base` is the suite's and the task's `agent:` (in that order), `variant` the variant's fields, and
-    `overrides` what `--set agent.X=...` gave, which wins over everything. Raises pydantic's
-    ValidationError; callers map it to a file and line.
-    """
-    merged: dict[str, Any] = {}
-    for layer in [*base, variant or {}, overrides or {}]:
-        merged.update(layer or {})
-    preset, algo = merged.get("preset"), merged.get("algo", "rlpd")
-    # Unknown preset/algo names fall through to pydantic, which lists the allowed values.
-    domain = DOMAIN_PRESETS.get(preset, {}) if isinstance(preset, str) else {}
-    algo_fields = ALGO_PRESETS.get(algo, {}) if isinstance(algo, str) else {}
-    if algo == "iql_finetune" and isinstance(preset, str):
-        algo_fields = {**algo_fields, **IQL_DOMAIN_PRESETS.get(preset, {})}
-    resolved: dict[str, Any] = dict(domain)
-    for layer in base:
-        resolved.update(layer or {})
-    resolved.update(algo_fields)
-    resolved.update(variant or {})
-    resolved.update(overrides or {})
-    return AgentConfig(**resolved)
-
-
-class Budget(_Model):
+class Budget(ConfigModel):
     """How long a run trains and how often it evaluates."""
 
     steps: int = Field(300_000, ge=1, le=100_000_000, description=(
@@ -268,7 +74,7 @@ class Budget(_Model):
     UNHASHED: ClassVar[frozenset[str]] = frozenset({"video_every"})
 
 
-class TaskEntry(_Model):
+class TaskEntry(ConfigModel):
     """A task in a suite: a registered name, or your own env + dataset."""
 
     name: str = Field(description="Registered task name (see `rlpd tasks`) or a label for your own task.")
@@ -291,7 +97,7 @@ class TaskEntry(_Model):
         return self.env is not None
 
 
-class LauncherConfig(_Model):
+class LauncherConfig(ConfigModel):
     """Where runs execute. CLI flags override these."""
 
     backend: Literal["local", "ray", "slurm"] = Field("local", description="local subprocesses, Ray, or Slurm.")
@@ -301,7 +107,7 @@ class LauncherConfig(_Model):
         "submitit executor parameters, e.g. {partition: gpu, timeout_min: 600, gpus_per_node: 1}."))
 
 
-class LoggingConfig(_Model):
+class LoggingConfig(ConfigModel):
     """Experiment trackers each run also logs to. The CSVs stay the record; a failing tracker never fails a run."""
 
     trackers: list[Literal["wandb", "tensorboard"]] = Field(default_factory=list, description=(
@@ -318,14 +124,14 @@ class LoggingConfig(_Model):
         return list(dict.fromkeys(value))
 
 
-class Overrides(_Model):
+class Overrides(ConfigModel):
     """Fields that win over everything else (what `--set` writes)."""
 
     agent: dict[str, Any] = Field(default_factory=dict)
     budget: dict[str, Any] = Field(default_factory=dict)
 
 
-class Suite(_Model):
+class Suite(ConfigModel):
     """A suite: tasks x seeds x variants, with one base agent and budget."""
 
     name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$", description="Suite name; results land in OUT/<name>/.")
@@ -378,7 +184,7 @@ def seed_list(seeds: int | list[int]) -> list[int]:
     return list(range(seeds)) if isinstance(seeds, int) else list(seeds)
 
 
-class RunSpec(_Model):
+class RunSpec(ConfigModel):
     """One run, fully resolved: everything needed to rerun it. Written as run.json."""
 
     suite: str

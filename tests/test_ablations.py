@@ -8,6 +8,7 @@ import pytest
 
 from rlpd_cli import specs
 from rlpd_cli.ablations import FACTORS, factor_table, factor_variants, get_factor
+from rlpd_cli.agents.config import SAC_FAMILY_ALGOS
 from rlpd_cli.errors import SuiteError
 
 PRESETS = [None, "antmaze", "locomotion", "adroit", "dmc_pixels"]
@@ -31,7 +32,7 @@ def test_every_level_resolves_under_every_preset(name: str, preset: str | None) 
             assert getattr(agent, field) == value, (name, levels, field)
 
 
-@pytest.mark.parametrize("algo", list(specs.SAC_FAMILY_ALGOS))
+@pytest.mark.parametrize("algo", list(SAC_FAMILY_ALGOS))
 def test_every_level_resolves_under_every_algo(algo: str) -> None:
     for factor in FACTORS.values():
         for overrides in factor.levels.values():

@@ -21,8 +21,8 @@ from rlpd_cli.agents import (
     save_agent,
     update,
 )
+from rlpd_cli.agents.config import AgentConfig
 from rlpd_cli.agents.networks import Critic, sample_tanh_normal
-from rlpd_cli.specs import AgentConfig
 
 OBS, ACT = 3, 2
 # tau 0.5 so that one vs three Polyak steps differ visibly; utd 3 so that the scan has several steps.

@@ -13,8 +13,9 @@ import sys
 import pandas as pd
 
 from rlpd_cli import api
+from rlpd_cli.agents.config import AgentConfig
 from rlpd_cli.results import EVAL_COLUMNS
-from rlpd_cli.specs import AgentConfig, Budget, LoggingConfig, RunSpec, TaskEntry
+from rlpd_cli.specs import Budget, LoggingConfig, RunSpec, TaskEntry
 from tests.test_runner import rlpd, tiny_suite
 
 

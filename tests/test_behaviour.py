@@ -224,8 +224,8 @@ def test_shipped_files_are_package_data_and_documented_in_the_record():
 
 
 def test_generated_tasks_resolve_with_the_locomotion_preset(tiny_policies, monkeypatch):
+    from rlpd_cli.agents.config import resolve_agent
     from rlpd_cli.envs.registry import get_task, task_names
-    from rlpd_cli.specs import resolve_agent
 
     _, policies, record, _ = tiny_policies
     monkeypatch.setenv("RLPD_BEHAVIOUR_POLICIES", str(policies))  # the registry reads the policies in place

@@ -50,7 +50,7 @@ sys.argv = ["x"]
 sys.path.insert(0, "benchmarks")
 import learner_throughput as lt
 from rlpd_cli.agents import create_agent, sac
-from rlpd_cli.specs import AgentConfig
+from rlpd_cli.agents.config import AgentConfig
 out = {}
 for name in ("antmaze", "locomotion", "quickstart", "sac"):
     obs, act, overrides = lt.CONFIGS[name]
@@ -92,7 +92,7 @@ def test_pixel_q_bound_curve_is_what_our_critic_reaches_and_does_not_beat():
     from pixel_q_bound import polyak_curve
 
     from rlpd_cli.agents import create_agent, update
-    from rlpd_cli.specs import AgentConfig
+    from rlpd_cli.agents.config import AgentConfig
 
     config = AgentConfig(ensemble_size=2, num_min_qs=1, utd=25, num_layers=2, hidden_dim=16, batch_size=16,
                          tau=0.005, discount=0.9, backup_entropy=False, critic_lr=3e-3)

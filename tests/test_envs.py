@@ -11,9 +11,10 @@ import sys
 import numpy as np
 import pytest
 
+from rlpd_cli.agents.config import DOMAIN_PRESETS
 from rlpd_cli.envs.registry import get_task, list_tasks, task_names
 from rlpd_cli.errors import DatasetError, TaskError
-from rlpd_cli.specs import DOMAIN_PRESETS, TaskEntry
+from rlpd_cli.specs import TaskEntry
 from tests.datasets_util import make_d4rl_hdf5, make_minari_standin
 
 

@@ -13,8 +13,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from rlpd_cli.agents.config import resolve_agent
 from rlpd_cli.results import find_run_dirs
-from rlpd_cli.specs import Budget, RunSpec, TaskEntry, resolve_agent
+from rlpd_cli.specs import Budget, RunSpec, TaskEntry
 from tests.test_pixels import write_vd4rl_episode
 from tests.train_util import run_to_end
 

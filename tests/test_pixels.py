@@ -287,7 +287,8 @@ def test_vd4rl_grid_is_registered_with_score_return_over_10():
 
 
 def test_existing_run_ids_are_unchanged_by_the_pixel_fields():
-    from rlpd_cli.specs import AgentConfig, Budget, RunSpec, TaskEntry
+    from rlpd_cli.agents.config import AgentConfig
+    from rlpd_cli.specs import Budget, RunSpec, TaskEntry
 
     # Computed before `encoder` and `pixels` existed (commit eeb221f).
     spec = RunSpec(suite="x", task=TaskEntry(name="halfcheetah-medium"), variant="rlpd", seed=0,
@@ -336,7 +337,7 @@ def test_encoder_and_pixels_mismatch_is_a_file_line_error(tmp_path, pixels, enco
 
 
 def test_dmc_pixels_preset_is_the_papers_pixel_config():
-    from rlpd_cli.specs import resolve_agent
+    from rlpd_cli.agents.config import resolve_agent
 
     cfg = resolve_agent([{"preset": "dmc_pixels"}])
     assert (cfg.encoder, cfg.ensemble_size, cfg.num_min_qs, cfg.utd, cfg.init_temperature) == ("d4pg", 10, 1, 1, 0.1)
@@ -348,7 +349,7 @@ def test_dmc_pixels_preset_is_the_papers_pixel_config():
 # ---------------------------------------------------------------------------------------------------------
 
 def _pixel_config(**kw):
-    from rlpd_cli.specs import AgentConfig
+    from rlpd_cli.agents.config import AgentConfig
 
     return AgentConfig(**{**dict(encoder="d4pg", ensemble_size=3, num_min_qs=1, utd=1, batch_size=4, hidden_dim=16,
                                  backup_entropy=False), **kw})
@@ -486,7 +487,7 @@ def test_pixel_agent_acts_on_single_and_batched_frames_and_checkpoints(tmp_path)
 
 def test_encoder_and_observation_shape_must_agree():
     from rlpd_cli.agents import sac
-    from rlpd_cli.specs import AgentConfig
+    from rlpd_cli.agents.config import AgentConfig
 
     with pytest.raises(ValueError, match="needs image observations"):
         sac.create_agent(_pixel_config(), 17, 2, seed=0)

@@ -14,13 +14,14 @@ import pytest
 
 from rlpd_cli import agents
 from rlpd_cli.agents import bc, iql
+from rlpd_cli.agents.config import AgentConfig, resolve_agent
 from rlpd_cli.errors import SuiteError
 from rlpd_cli.plan import plan_suite
 from rlpd_cli.report import build_report
 from rlpd_cli.report.curves import first_step_reaching, task_curve
 from rlpd_cli.report.synthetic import write_run
 from rlpd_cli.results import RunDir
-from rlpd_cli.specs import AgentConfig, Budget, RunSpec, TaskEntry, load_suite, resolve_agent
+from rlpd_cli.specs import Budget, RunSpec, TaskEntry, load_suite
 from tests.train_util import run_to_end
 
 OBS, ACT = 3, 2

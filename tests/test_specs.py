@@ -7,9 +7,10 @@ from pathlib import Path
 
 import pytest
 
+from rlpd_cli.agents.config import AgentConfig, resolve_agent
 from rlpd_cli.errors import SuiteError
 from rlpd_cli.plan import plan_suite
-from rlpd_cli.specs import AgentConfig, RunSpec, load_suite, resolve_agent
+from rlpd_cli.specs import RunSpec, load_suite
 
 REPO = Path(__file__).resolve().parent.parent
 

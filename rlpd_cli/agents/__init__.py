@@ -1,47 +1,25 @@
 """The learners behind one surface: `create_agent`, `update`, `sample_actions`, `eval_actions`, save/load.
 
-sac.py is the SAC family whose config makes it RLPD, SACfD, SAC or an ablation; iql.py is IQL + fine-tuning
-(`algo: iql_finetune`) and bc.py behaviour cloning (`algo: bc`). `create_agent` picks the module from
-config.algo; the other calls follow the agent's own config, so train.py never branches on the learner.
+`config.py` is every hyperparameter with the paper's defaults and presets (plain pydantic); `learners.py` picks
+the learner module from `config.algo` (sac.py: the SAC family whose config makes it RLPD, SACfD, SAC or an
+ablation; iql.py: IQL + fine-tuning; bc.py: behaviour cloning), so train.py never branches on the learner.
+
+The surface is loaded on first use (PEP 562): the YAML layer imports `rlpd_cli.agents.config` while a suite is
+validated, and importing the learners means importing JAX and flax (about 1 s of `rlpd --help`'s start).
 """
 
 from __future__ import annotations
 
-from types import ModuleType
+import importlib
 from typing import Any
-
-import numpy as np
-
-from rlpd_cli.agents import bc, iql, sac
-from rlpd_cli.agents.checkpoint import CheckpointError, load_agent, save_agent
-from rlpd_cli.agents.sac import Agent
-from rlpd_cli.specs import AgentConfig
-
-_FAMILIES: dict[str, ModuleType] = {"iql_finetune": iql, "bc": bc}
-
-
-def family(config: AgentConfig) -> ModuleType:
-    """The learner module of `config` (sac for every SAC-family algo)."""
-    return _FAMILIES.get(config.algo, sac)
-
-
-def create_agent(config: AgentConfig, obs_dim: int, act_dim: int, seed: int) -> Any:
-    """A fresh agent; the same (config, dims, seed) always gives the same parameters."""
-    return family(config).create_agent(config, obs_dim, act_dim, seed)
-
-
-def update(agent: Any, batch: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
-    """One jitted training call on a [utd, batch_size, ...] batch; the agent passed in is donated."""
-    return family(agent.config).update(agent, batch)
-
-
-def sample_actions(agent: Any, observations: np.ndarray) -> tuple[Any, np.ndarray]:
-    return family(agent.config).sample_actions(agent, observations)
-
-
-def eval_actions(agent: Any, observations: np.ndarray) -> np.ndarray:
-    return family(agent.config).eval_actions(agent, observations)
-
 
 __all__ = ["Agent", "CheckpointError", "create_agent", "eval_actions", "family", "load_agent", "sample_actions",
            "save_agent", "update"]
+
+
+def __getattr__(name: str) -> Any:
+    if name in __all__:
+        value = getattr(importlib.import_module("rlpd_cli.agents.learners"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

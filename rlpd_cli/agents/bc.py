@@ -32,9 +32,9 @@ import optax
 from flax import struct
 
 from rlpd_cli.agents import encoders
+from rlpd_cli.agents.config import AgentConfig
 from rlpd_cli.agents.networks import DEFAULT_KERNEL_INIT, GaussianPolicy, gaussian_log_prob, sample_gaussian_in_box
 from rlpd_cli.agents.sac import Batch, Params, TrainState, _as_batch, obs_shape
-from rlpd_cli.specs import AgentConfig
 
 
 class BCAgent(struct.PyTreeNode):

@@ -26,9 +26,9 @@ import numpy as np
 import optax
 from flax import struct
 
+from rlpd_cli.agents.config import AgentConfig
 from rlpd_cli.agents.networks import CriticEnsemble, GaussianPolicy, ValueNet, gaussian_log_prob, sample_gaussian_in_box
 from rlpd_cli.agents.sac import BATCH_KEYS, Batch, Params, TrainState, _as_batch, _check_batch
-from rlpd_cli.specs import AgentConfig
 
 
 class IQLAgent(struct.PyTreeNode):

@@ -24,8 +24,8 @@ import optax
 from flax import struct
 
 from rlpd_cli.agents import encoders
+from rlpd_cli.agents.config import AgentConfig
 from rlpd_cli.agents.networks import CriticEnsemble, TanhNormalPolicy, Temperature, sample_tanh_normal
-from rlpd_cli.specs import AgentConfig
 
 Params = Any
 Batch = dict[str, jax.Array]

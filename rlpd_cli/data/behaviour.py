@@ -110,7 +110,7 @@ def check_spaces(env, env_id: str) -> None:
 
 def behaviour_config(act_dim: int):
     """Plain SAC (the `sac` algo preset) with the target entropy -dim(A)."""
-    from rlpd_cli.specs import resolve_agent
+    from rlpd_cli.agents.config import resolve_agent
 
     return resolve_agent([{"algo": "sac", "target_entropy": -float(act_dim)}])
 
@@ -374,7 +374,8 @@ def load_params(path: Path) -> tuple[Any, Any, int, int]:
     """(actor params, agent config, obs_dim, act_dim) of a file written by `save_params`."""
     from flax import serialization
 
-    from rlpd_cli.specs import AgentConfig, with_legacy_values
+    from rlpd_cli.agents.config import AgentConfig
+    from rlpd_cli.specs import with_legacy_values
 
     try:
         payload = serialization.msgpack_restore(Path(path).read_bytes())

@@ -28,7 +28,7 @@ class Task:
 
     name: str
     domain: str  # antmaze | adroit | locomotion | pointmaze | vd4rl | custom
-    preset: str | None  # a key of specs.DOMAIN_PRESETS, or None
+    preset: str | None  # a key of agents.config.DOMAIN_PRESETS, or None
     env_id: str
     horizon: int
     env_kwargs: dict[str, Any] = field(default_factory=dict)

@@ -1,0 +1,42 @@
+"""The learner dispatch: `config.algo` picks the module; the calls below follow the agent's own config."""
+
+from __future__ import annotations
+
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from rlpd_cli.agents import bc, iql, sac
+from rlpd_cli.agents.checkpoint import CheckpointError, load_agent, save_agent
+from rlpd_cli.agents.config import AgentConfig
+from rlpd_cli.agents.sac import Agent
+
+_FAMILIES: dict[str, ModuleType] = {"iql_finetune": iql, "bc": bc}
+
+
+def family(config: AgentConfig) -> ModuleType:
+    """The learner module of `config` (sac for every SAC-family algo)."""
+    return _FAMILIES.get(config.algo, sac)
+
+
+def create_agent(config: AgentConfig, obs_dim: int, act_dim: int, seed: int) -> Any:
+    """A fresh agent; the same (config, dims, seed) always gives the same parameters."""
+    return family(config).create_agent(config, obs_dim, act_dim, seed)
+
+
+def update(agent: Any, batch: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
+    """One jitted training call on a [utd, batch_size, ...] batch; the agent passed in is donated."""
+    return family(agent.config).update(agent, batch)
+
+
+def sample_actions(agent: Any, observations: np.ndarray) -> tuple[Any, np.ndarray]:
+    return family(agent.config).sample_actions(agent, observations)
+
+
+def eval_actions(agent: Any, observations: np.ndarray) -> np.ndarray:
+    return family(agent.config).eval_actions(agent, observations)
+
+
+__all__ = ["Agent", "CheckpointError", "create_agent", "eval_actions", "family", "load_agent", "sample_actions",
+           "save_agent", "update"]
