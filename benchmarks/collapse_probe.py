@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> None:
 
     configure_xla()  # the worker's XLA flags, before JAX starts
     from rlpd_cli import agents, runner, train
-    from rlpd_cli.envs import registry
+    from rlpd_cli.tasks import registry
 
     suite = runner.load(Path(args.suite), args.overrides)
     out = Path(args.out or tempfile.mkdtemp(prefix="rlpd-probe-"))

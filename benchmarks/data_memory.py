@@ -87,9 +87,10 @@ def main() -> None:
     os.environ["MINARI_DATASETS_PATH"] = store
     os.environ["RLPD_CACHE_DIR"] = os.path.join(store, ".cache")
     from rlpd_cli.data import MixedSampler, ReplayBuffer
-    from rlpd_cli.data.generate import EmbeddedDataset, write_embedded
+    from rlpd_cli.data.catalogue import EmbeddedDataset
     from rlpd_cli.data.offline import OfflineData
     from rlpd_cli.data.store import load_raw
+    from rlpd_cli.datagen.mazes import write_embedded
 
     spec = EmbeddedDataset(DATASET_ID, "umaze", "diverse", args.transitions)
     t = time.perf_counter()

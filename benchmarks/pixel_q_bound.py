@@ -37,7 +37,7 @@ def polyak_curve(updates: np.ndarray, reward: float, gamma: float, tau: float) -
 def data_reward_per_step(task_name: str) -> float:
     """Mean reward per transition of the task's offline data (its first dataset option), after the task's transform."""
     from rlpd_cli.data import store
-    from rlpd_cli.envs.registry import get_task
+    from rlpd_cli.tasks.registry import get_task
 
     task = get_task(task_name)
     raw = store.load_raw(task.dataset_options[0], task_name)

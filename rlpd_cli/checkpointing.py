@@ -12,17 +12,38 @@ and only when neither loads raises an error that names the remedy.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rlpd_cli.errors import RlpdError
+from rlpd_cli import agents
+from rlpd_cli.errors import Diverged, RlpdError
 
 PREVIOUS_SUFFIX = ".prev"
+
+
+@dataclass
+class LoopState:
+    """Where a training loop stands: what loop.json holds besides the RNG."""
+
+    step: int = 0
+    episodes: int = 0
+    pretrain_step: int = 0  # gradient steps of the offline pre-training phase done
+    wall_time_s: float = 0.0  # accumulated over resumes
+    last_score: float | None = None
+
+
+def check_finite(metrics: dict[str, Any], step: int) -> None:
+    """Raise Diverged when a loss or Q-value is NaN/inf: the run stops before it writes a poisoned checkpoint."""
+    for key in ("critic_loss", "q_max", "actor_loss"):
+        if key in metrics and not math.isfinite(float(metrics[key])):
+            raise Diverged(step, key)
 
 
 class CheckpointUnreadable(RlpdError):
@@ -39,13 +60,11 @@ class Checkpoint:
     def exists(self) -> bool:
         return any((p / "loop.json").exists() for p in (self.path, self.previous))
 
-    def save(self, agent: Any, buffer: Any, rng: np.random.Generator, state: Any) -> None:
-        from rlpd_cli.agents import save_agent
-
+    def save(self, agent: Any, buffer: Any, rng: np.random.Generator, state: LoopState) -> None:
         tmp = self.path.with_name(self.path.name + ".tmp")
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir(parents=True)
-        save_agent(agent, tmp / "agent.msgpack")
+        agents.save_agent(agent, tmp / "agent.msgpack")
         buffer.save(tmp / "buffer.npz")
         (tmp / "loop.json").write_text(json.dumps({
             "step": state.step, "episodes": state.episodes, "pretrain_step": state.pretrain_step,
@@ -61,12 +80,9 @@ class Checkpoint:
 
     def load(self, agent: Any, buffer: Any, path: Path | None = None) -> tuple[Any, Any, np.random.Generator, Any]:
         """Load one checkpoint directory (the newest by default). Raises whatever reading it raises."""
-        from rlpd_cli.agents import load_agent
-        from rlpd_cli.train import LoopState
-
         where = Path(path) if path is not None else self.path
         meta = json.loads((where / "loop.json").read_text())
-        agent = load_agent(agent, where / "agent.msgpack")
+        agent = agents.load_agent(agent, where / "agent.msgpack")
         buffer = buffer.load(where / "buffer.npz")
         rng = np.random.default_rng()
         rng.bit_generator.state = meta["rng"]

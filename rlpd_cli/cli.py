@@ -89,7 +89,7 @@ def _complete_list(names: list[str], incomplete: str) -> list[str]:
 
 
 def _complete_tasks(incomplete: str) -> list[str]:
-    from rlpd_cli.envs.registry import task_names
+    from rlpd_cli.tasks.registry import task_names
 
     return _complete_list(sorted(task_names()), incomplete)
 
@@ -392,7 +392,7 @@ def status(
 @app.command("tasks")
 def tasks_cmd(fmt: FormatOpt = "table") -> None:
     """List known tasks: domain, dataset, and whether the dataset is available locally."""
-    from rlpd_cli.envs.registry import list_tasks
+    from rlpd_cli.tasks.registry import list_tasks
 
     rows = [{"task": r["name"], "domain": r["domain"], "preset": r.get("preset"),
              "obs": "pixels" if r.get("pixels") else "state", "dataset": r.get("dataset"),
@@ -532,11 +532,12 @@ def doctor(fmt: Annotated[str, typer.Option("--format", metavar="text|json", hel
 def data_list() -> None:
     """Known datasets (local or not) with size and path."""
     from rlpd_cli.data.store import datasets_root, list_datasets
+    from rlpd_cli.tasks.registry import known_dataset_refs
 
     table = Table(title=f"Datasets (store: {datasets_root()})")
     for col in ("id", "local", "episodes", "size (MB)", "path"):
         table.add_column(col, overflow="fold")
-    for row in list_datasets():
+    for row in list_datasets(known_dataset_refs()):
         size = row.get("size_mb")
         table.add_row(row["id"], "[green]yes[/]" if row.get("local") else "[dim]no[/]",
                       str(row.get("episodes") or "-"), f"{size:.1f}" if size else "-", str(row.get("path") or "-"))
@@ -590,20 +591,18 @@ def data_generate(
     """
     import time
 
-    from rlpd_cli.data.store import generate_dataset
+    from rlpd_cli.datagen import generate_dataset, generate_from_policies
     from rlpd_cli.runner import progress_callback
 
     started = time.perf_counter()
     with progress_callback(console, f"generating {name}") as cb:
         if policies is not None:
-            from rlpd_cli.data.behaviour import generate_from_policies
-
             dataset_id = generate_from_policies(name, policies, level, size, seed, progress=cb, force=force)
         else:
             dataset_id = generate_dataset(name, progress=cb, force=force)
-    from rlpd_cli.data.behaviour import dataset_summary
-    from rlpd_cli.data.pixel_behaviour import pixel_summary
     from rlpd_cli.data.vd4rl import is_generated_vd4rl_ref
+    from rlpd_cli.datagen.locomotion import dataset_summary
+    from rlpd_cli.datagen.pixels import pixel_summary
 
     summary = pixel_summary(dataset_id) if is_generated_vd4rl_ref(dataset_id) else dataset_summary(dataset_id)
     console.print(f"[green]generated[/] {dataset_id}  {summary}  ({time.perf_counter() - started:.0f} s)",
@@ -635,7 +634,7 @@ def data_train_behaviour(
     """
     import time
 
-    from rlpd_cli.data.behaviour import finalize_behaviour, train_behaviour
+    from rlpd_cli.datagen.behaviour import finalize_behaviour, train_behaviour
 
     work_dir = work_dir or Path.home() / ".rlpd" / "behaviour" / body
     policies = policies or work_dir / "policies"

@@ -148,7 +148,7 @@ def check_physics() -> Check:
     """The quickstart's env steps (MuJoCo physics through gymnasium-robotics); no rendering needed."""
     import mujoco
 
-    from rlpd_cli.envs.registry import get_task
+    from rlpd_cli.tasks.registry import get_task
 
     task = get_task(QUICKSTART_TASK)
     env = task.make_env(0)

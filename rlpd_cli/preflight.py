@@ -154,7 +154,7 @@ def data_needs(runs: list[PlannedRun], download: bool = False) -> dict[str, Data
     """Per task of the plan: where its offline dataset stands, without generating or fetching anything."""
     from rlpd_cli.data.store import fetch_command, is_path_ref, resolve
     from rlpd_cli.data.vd4rl import is_vd4rl_ref
-    from rlpd_cli.envs.registry import get_task
+    from rlpd_cli.tasks.registry import get_task
 
     needs: dict[str, DataNeed] = {}
     for run in runs:

@@ -54,7 +54,8 @@ def ablation_variants(factors: list[str], levels: list[str]) -> dict[str, Varian
 
 def ensure_datasets(runs: list[PlannedRun], console: Console, download: bool = False) -> None:
     """Before any worker starts: generate embedded datasets once, fail early and clearly on missing ones."""
-    from rlpd_cli.envs.registry import get_task
+    from rlpd_cli import datagen
+    from rlpd_cli.tasks.registry import get_task
 
     seen: set[str] = set()
     for run in runs:
@@ -66,7 +67,7 @@ def ensure_datasets(runs: list[PlannedRun], console: Console, download: bool = F
         seen.add(key)
         task = get_task(run.spec.task)
         with progress_callback(console, f"dataset for {task.name}") as cb:
-            task.ensure_dataset(progress=cb, download=download)
+            datagen.ensure_dataset(task, progress=cb, download=download)
 
 
 @contextlib.contextmanager

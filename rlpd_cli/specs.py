@@ -286,7 +286,7 @@ def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[tuple[str
 
 def check_suite(suite: Suite, path: Path, root: yaml.Node | None) -> None:
     """Checks that need more than field types: task names exist, every variant resolves."""
-    from rlpd_cli.envs.registry import task_names
+    from rlpd_cli.tasks.registry import task_names
 
     known = task_names()
     for i, entry in enumerate(suite.tasks):
@@ -320,7 +320,7 @@ def check_suite(suite: Suite, path: Path, root: yaml.Node | None) -> None:
 
 def _check_encoder(agent: AgentConfig, suite: Suite, i: int, variant: str, path: Path, root: yaml.Node | None) -> None:
     """An encoder needs pixel observations and pixels need an encoder: either mismatch cannot train."""
-    from rlpd_cli.envs.registry import task_uses_pixels
+    from rlpd_cli.tasks.registry import task_uses_pixels
 
     entry = suite.tasks[i]
     pixels = task_uses_pixels(entry)

@@ -20,13 +20,11 @@ import os
 import resource
 import threading
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from rlpd_cli.checkpointing import Checkpoint
-from rlpd_cli.errors import Diverged
+from rlpd_cli.checkpointing import Checkpoint, LoopState, check_finite
 from rlpd_cli.results import RunDir
 from rlpd_cli.specs import RunSpec
 
@@ -43,15 +41,6 @@ def request_stop(signum: int | None = None, frame: object = None) -> None:
     _stop_requested.set()
 
 
-@dataclass
-class LoopState:
-    step: int = 0
-    episodes: int = 0
-    pretrain_step: int = 0  # gradient steps of the offline pre-training phase done
-    wall_time_s: float = 0.0  # accumulated over resumes
-    last_score: float | None = None
-
-
 def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     """Train one run to completion (or resume it). Raises Diverged / KeyboardInterrupt / any error."""
     import jax
@@ -59,7 +48,7 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     from rlpd_cli import agents
     from rlpd_cli.data import MixedSampler
     from rlpd_cli.data.pixels import replay_buffer_for
-    from rlpd_cli.envs.registry import get_task
+    from rlpd_cli.tasks.registry import get_task
     from rlpd_cli.tracking import open_sink, warn
 
     cfg, budget = spec.agent, spec.budget
@@ -67,8 +56,7 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     sink = open_sink(spec, run_dir, task)  # trackers + videos (sets MUJOCO_GL before MuJoCo loads)
     offline = None
     if cfg.uses_offline_data:
-        task.ensure_dataset()
-        offline = task.load_dataset()
+        offline = task.load_dataset()  # made local before the run starts (worker.py: datagen.ensure_dataset)
     env = task.make_env(spec.seed)
     act_dim = task.act_dim
 
@@ -104,7 +92,7 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
 
     sampler = MixedSampler(buffer, offline if cfg.buffer == "symmetric" else None,
                            cfg.batch_size, cfg.offline_batch_size)
-    eval_log, train_log = run_dir.eval_log(), run_dir.train_log()
+    eval_log, train_log = run_dir.eval_log(), run_dir.train_log(agents.train_metrics(cfg))
 
     def evaluate(step: int) -> None:
         result = task.evaluate(lambda o: agents.eval_actions(agent, o), budget.eval_episodes,
@@ -238,12 +226,6 @@ def return_range_factor(returns: np.ndarray) -> float:
     if not math.isfinite(spread) or spread <= 0:
         raise ValueError("reward_return_scale needs dataset episodes with different returns")
     return 1000.0 / spread
-
-
-def check_finite(metrics: dict[str, Any], step: int) -> None:
-    for key in ("critic_loss", "q_max", "actor_loss"):
-        if key in metrics and not math.isfinite(float(metrics[key])):
-            raise Diverged(step, key)
 
 
 def _status(run_dir: RunDir, state: LoopState, total: int, rate: float) -> None:

@@ -59,8 +59,9 @@ def run_worker(run_path: Path) -> int:
 
 
 def _run_locked(run_dir: RunDir, run_path: Path) -> int:
-    from rlpd_cli import train
+    from rlpd_cli import datagen, train
     from rlpd_cli.errors import Diverged, RlpdError
+    from rlpd_cli.tasks import get_task
 
     try:
         spec = run_dir.read_spec()
@@ -70,6 +71,8 @@ def _run_locked(run_dir: RunDir, run_path: Path) -> int:
         return EXIT_FAILED
     run_dir.update_status(state="running", pid=os.getpid(), error=None, warning=None, started_at=time.time())
     try:
+        if spec.agent.uses_offline_data:  # the launcher made it local already; a lone worker makes it here
+            datagen.ensure_dataset(get_task(spec.task))
         train.run(spec, run_dir)
     except Diverged as exc:
         run_dir.update_status(state="diverged", error=str(exc), diverged_step=exc.step, finished_at=time.time())

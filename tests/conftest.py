@@ -21,7 +21,7 @@ def _compile_cache(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def _embedded_store(tmp_path_factory):
-    from rlpd_cli.data.store import generate_dataset
+    from rlpd_cli.datagen import generate_dataset
 
     root = tmp_path_factory.mktemp("minari_store")
     previous = os.environ.get("MINARI_DATASETS_PATH")

@@ -150,8 +150,9 @@ def make_task_standins(task_names: list[str], episodes: int = 2, steps: int = 20
     """
     import os
 
-    from rlpd_cli.data.store import generate_dataset, resolve
-    from rlpd_cli.envs.registry import get_task
+    from rlpd_cli.data.store import resolve
+    from rlpd_cli.datagen import generate_dataset
+    from rlpd_cli.tasks.registry import get_task
 
     made = []
     for name in task_names:

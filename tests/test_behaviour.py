@@ -10,12 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rlpd_cli.data import behaviour
-from rlpd_cli.data.behaviour import LEVELS
+from rlpd_cli import datagen
+from rlpd_cli.data import catalogue
+from rlpd_cli.data.catalogue import LEVELS
+from rlpd_cli.datagen import behaviour, locomotion
 from tests.test_runner import rlpd
 
 SUITES = Path(__file__).resolve().parent.parent / "suites"
-SHIPPED = tuple(b for b in behaviour.BODIES if behaviour.record_path(behaviour.SHIPPED_POLICY_DIR, b).exists())
+SHIPPED = tuple(b for b in catalogue.BODIES if catalogue.record_path(catalogue.SHIPPED_POLICY_DIR, b).exists())
 
 
 def _load(dataset_id: str):
@@ -108,7 +110,7 @@ def test_a_run_started_before_new_agent_fields_existed_still_resumes(tiny_polici
 @pytest.mark.parametrize("level", LEVELS)
 def test_every_level_is_a_minari_dataset_with_boundaries_and_reference_scores(tiny_policies, store, level):
     _, policies, record, _ = tiny_policies
-    dataset_id = behaviour.generate_from_policies("hopper", policies, level, size=300)
+    dataset_id = datagen.generate_from_policies("hopper", policies, level, size=300)
     assert dataset_id == f"rlpd/hopper/{level}-v0"
     dataset = _load(dataset_id)
     episodes = _check_episodes(dataset, 11, 3)
@@ -136,7 +138,7 @@ def test_medium_replay_is_the_training_stream_up_to_the_medium_policy(tiny_polic
 
 def test_medium_expert_is_medium_then_expert(tiny_policies, store):
     _, policies, *_ = tiny_policies
-    parts = [behaviour.level_episodes(behaviour.LocomotionDataset("hopper", lv, 300, 0, policies))
+    parts = [locomotion.level_episodes(catalogue.LocomotionDataset("hopper", lv, 300, 0, policies))
              for lv in ("medium", "expert", "medium-expert")]
     np.testing.assert_array_equal(np.concatenate([e["actions"] for e in parts[0] + parts[1]]),
                                   np.concatenate([e["actions"] for e in parts[2]]))
@@ -146,7 +148,7 @@ def test_same_seed_same_dataset_other_seed_other_data(tiny_policies, store):
     _, policies, *_ = tiny_policies
 
     def actions(seed: int, force: bool) -> np.ndarray:
-        dataset_id = behaviour.generate_from_policies("hopper", policies, "medium", size=250, seed=seed,
+        dataset_id = datagen.generate_from_policies("hopper", policies, "medium", size=250, seed=seed,
                                                       force=force)
         return np.concatenate([ep.actions for ep in _load(dataset_id).iterate_episodes()])
 
@@ -156,7 +158,7 @@ def test_same_seed_same_dataset_other_seed_other_data(tiny_policies, store):
 
 
 def test_rollouts_do_not_depend_on_how_many_envs_run_side_by_side(tiny_policies):
-    params, *_ = behaviour.load_params(behaviour.policy_path(tiny_policies[1], "hopper", "medium"))
+    params, *_ = behaviour.load_params(catalogue.policy_path(tiny_policies[1], "hopper", "medium"))
     act = behaviour.NumpyActor(params)
     one = behaviour.rollout("Hopper-v5", act, 3, transitions=400, seed=3, width=1)
     many = behaviour.rollout("Hopper-v5", act, 3, transitions=400, seed=3, width=5)
@@ -172,7 +174,7 @@ def test_numpy_actor_is_the_networks_policy(tiny_policies):
     from rlpd_cli.agents.sac import networks
 
     params, config, obs_dim, act_dim = behaviour.load_params(
-        behaviour.policy_path(tiny_policies[1], "hopper", "expert"))
+        catalogue.policy_path(tiny_policies[1], "hopper", "expert"))
     obs = np.random.default_rng(0).standard_normal((4, obs_dim)).astype(np.float32)
     eps = np.random.default_rng(1).standard_normal((4, act_dim)).astype(np.float32)
     mean, log_std = networks(config, act_dim).actor.apply({"params": jax.tree.map(jnp.asarray, params)}, obs)
@@ -182,10 +184,10 @@ def test_numpy_actor_is_the_networks_policy(tiny_policies):
 
 @pytest.mark.parametrize("body", SHIPPED)
 def test_shipped_random_and_expert_policies_normalize_near_0_and_100(body):
-    shipped = behaviour.SHIPPED_POLICY_DIR
-    record = behaviour.read_record(shipped, body)
+    shipped = catalogue.SHIPPED_POLICY_DIR
+    record = catalogue.read_record(shipped, body)
     lo, hi = record["ref_min_score"], record["ref_max_score"]
-    params, *_ = behaviour.load_params(behaviour.policy_path(shipped, body, "expert"))
+    params, *_ = behaviour.load_params(catalogue.policy_path(shipped, body, "expert"))
     act_dim = params["mean"]["bias"].shape[0]
     episodes = 4
 
@@ -199,7 +201,7 @@ def test_shipped_random_and_expert_policies_normalize_near_0_and_100(body):
     assert abs(score) < tol
     score, tol = normalized(behaviour.NumpyActor(params), record["expert_return_std"])
     assert abs(score - 100) < tol
-    medium, *_ = behaviour.load_params(behaviour.policy_path(shipped, body, "medium"))
+    medium, *_ = behaviour.load_params(catalogue.policy_path(shipped, body, "medium"))
     score, tol = normalized(behaviour.NumpyActor(medium), record["medium_return_std"])
     assert abs(score - 100 * (record["medium_return"] - lo) / (hi - lo)) < tol
     # medium is the evaluated checkpoint before the expert's nearest a third of the expert's return
@@ -214,18 +216,18 @@ def test_shipped_files_are_package_data_and_documented_in_the_record():
     pyproject = tomllib.loads((SUITES.parent / "pyproject.toml").read_text())
     assert "policies/*" in pyproject["tool"]["setuptools"]["package-data"]["rlpd_cli.data"]
     for body in SHIPPED:
-        record = json.loads(behaviour.record_path(behaviour.SHIPPED_POLICY_DIR, body).read_text())
+        record = json.loads(catalogue.record_path(catalogue.SHIPPED_POLICY_DIR, body).read_text())
         for key in ("trained_steps", "train_wall_time_s", "cpu", "expert_return", "medium_return", "random_return",
                     "d4rl_expert_return", "medium_replay_transitions"):
             assert key in record
         for level in ("medium", "expert"):
-            assert behaviour.policy_path(behaviour.SHIPPED_POLICY_DIR, body, level).stat().st_size < 400_000
-        assert behaviour.replay_path(behaviour.SHIPPED_POLICY_DIR, body).exists()
+            assert catalogue.policy_path(catalogue.SHIPPED_POLICY_DIR, body, level).stat().st_size < 400_000
+        assert catalogue.replay_path(catalogue.SHIPPED_POLICY_DIR, body).exists()
 
 
 def test_generated_tasks_resolve_with_the_locomotion_preset(tiny_policies, monkeypatch):
     from rlpd_cli.agents.config import resolve_agent
-    from rlpd_cli.envs.registry import get_task, task_names
+    from rlpd_cli.tasks.registry import get_task, task_names
 
     _, policies, record, _ = tiny_policies
     monkeypatch.setenv("RLPD_BEHAVIOUR_POLICIES", str(policies))  # the registry reads the policies in place
@@ -246,7 +248,7 @@ def test_generated_tasks_resolve_with_the_locomotion_preset(tiny_policies, monke
 
 
 def test_without_behaviour_policies_there_are_no_generated_tasks(tmp_path, monkeypatch):
-    from rlpd_cli.envs.registry import task_names
+    from rlpd_cli.tasks.registry import task_names
 
     monkeypatch.setenv("RLPD_BEHAVIOUR_POLICIES", str(tmp_path))
     assert not [n for n in task_names() if n.endswith("-gen")]
@@ -267,7 +269,7 @@ def test_narrow_suite_validates_with_your_own_hopper_policies(tiny_policies, mon
     _, policies, *_ = tiny_policies
     mine = tmp_path / "policies"
     shutil.copytree(policies, mine)
-    for f in behaviour.SHIPPED_POLICY_DIR.glob("halfcheetah*"):
+    for f in catalogue.SHIPPED_POLICY_DIR.glob("halfcheetah*"):
         shutil.copy(f, mine / f.name)
     monkeypatch.setenv("RLPD_BEHAVIOUR_POLICIES", str(mine))
     result = rlpd("validate", str(SUITES / "narrow-cpu.yaml"))
@@ -296,7 +298,7 @@ def test_one_tiny_run_per_new_task_family_through_the_cli(tiny_policies, tmp_pat
     for rd in runs.values():
         assert rd.read_status()["state"] == "done"
     narrow = _load("rlpd/hopper/expert-narrow-v0")  # generated on first use, before the workers started
-    assert narrow.total_episodes == behaviour.NARROW_EPISODES
+    assert narrow.total_episodes == catalogue.NARROW_EPISODES
 
 
 def test_cli_train_behaviour_then_generate_for_your_own_env(tmp_path, store):

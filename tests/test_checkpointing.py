@@ -59,9 +59,8 @@ def test_truncated_checkpoint_falls_back_to_the_previous_one_and_says_so(tmp_pat
 def test_save_keeps_the_newest_and_the_previous_checkpoint_only(tmp_path):
     from rlpd_cli import agents
     from rlpd_cli.agents.config import AgentConfig
-    from rlpd_cli.checkpointing import Checkpoint
+    from rlpd_cli.checkpointing import Checkpoint, LoopState
     from rlpd_cli.data import ReplayBuffer
-    from rlpd_cli.train import LoopState
 
     agent = agents.create_agent(AgentConfig(hidden_dim=8, ensemble_size=2), 3, 2, seed=0)
     buffer = ReplayBuffer(3, 2, 10)

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from rlpd_cli.data import MixedSampler, OfflineData, ReplayBuffer
-from rlpd_cli.data.generate import EmbeddedDataset, rollout_episodes
+from rlpd_cli.data.catalogue import EmbeddedDataset
 from rlpd_cli.data.sources import read_d4rl_hdf5
+from rlpd_cli.datagen.mazes import rollout_episodes
 from rlpd_cli.errors import DatasetError
 from tests.datasets_util import make_d4rl_hdf5, make_minari_standin
 
@@ -270,6 +271,7 @@ def test_empty_minari_dataset_is_one_clear_error(store):
 
 def test_import_d4rl_file_and_minari_dir(store, tmp_path):
     from rlpd_cli.data.store import import_dataset, list_datasets, resolve
+    from rlpd_cli.tasks.registry import known_dataset_refs
 
     src = make_d4rl_hdf5(tmp_path / "elsewhere" / "walker2d-medium-v2.hdf5", "Walker2d-v5", episodes=2, steps=10)
     assert import_dataset(str(src)) == "d4rl/walker2d-medium-v2"
@@ -277,7 +279,7 @@ def test_import_d4rl_file_and_minari_dir(store, tmp_path):
     make_minari_standin("D4RL/pen/human-v2", episodes=1, steps=5)
     src_dir = store / "minari" / "D4RL/pen/human-v2"
     assert import_dataset(str(src_dir), dataset_id="mine/pen-copy-v0") == "mine/pen-copy-v0"
-    rows = {r["id"]: r for r in list_datasets()}
+    rows = {r["id"]: r for r in list_datasets(known_dataset_refs())}
     assert rows["mine/pen-copy-v0"]["local"] and rows["mine/pen-copy-v0"]["episodes"] == 1
     assert rows["d4rl/walker2d-medium-v2"]["local"] and rows["d4rl/walker2d-medium-v2"]["episodes"] == 2
     assert not rows["D4RL/antmaze/large-play-v1"]["local"]
@@ -326,7 +328,8 @@ def test_scripted_expert_reaches_the_goal(maze):
 def test_generate_dataset_writes_a_minari_dataset_and_cleans_partial_dirs(store):
     import minari
 
-    from rlpd_cli.data.store import datasets_root, generate_dataset
+    from rlpd_cli.data.store import datasets_root
+    from rlpd_cli.datagen import generate_dataset
 
     partial = datasets_root() / "rlpd/pointmaze-umaze-expert-v0"
     (partial / "data").mkdir(parents=True)  # what a crashed create leaves behind

@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 from rlpd_cli.agents.config import DOMAIN_PRESETS
-from rlpd_cli.envs.registry import get_task, list_tasks, task_names
+from rlpd_cli.datagen import ensure_dataset
 from rlpd_cli.errors import DatasetError, TaskError
 from rlpd_cli.specs import TaskEntry
+from rlpd_cli.tasks.registry import get_task, list_tasks, task_names
 from tests.datasets_util import make_d4rl_hdf5, make_minari_standin
 
 
@@ -42,7 +43,7 @@ def test_registry_has_the_papers_tasks_and_the_embedded_ones():
 
 
 def test_task_names_imports_nothing_heavy():
-    code = ("import sys; from rlpd_cli.envs.registry import task_names; task_names(); "
+    code = ("import sys; from rlpd_cli.tasks.registry import task_names; task_names(); "
             "print(sorted(m for m in ('gymnasium','mujoco','jax','minari','h5py') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
@@ -225,7 +226,7 @@ def test_missing_dataset_error_says_how_to_fetch(store):
         get_task("pointmaze-medium").load_dataset()
     assert "rlpd data generate pointmaze-medium" in str(err.value)
     with pytest.raises(DatasetError) as err:
-        get_task("hopper-medium").ensure_dataset()
+        ensure_dataset(get_task("hopper-medium"))
     assert "D4RL_DATASET_DIR" in str(err.value) and "mujoco/hopper/medium-v0" in str(err.value)
 
 
@@ -260,7 +261,7 @@ def test_evaluation_is_batched_deterministic_and_independent_of_batch_width(stor
 
 
 def test_pointmaze_expert_scores_100_and_random_policy_times_out(store):
-    from rlpd_cli.data.generate import MazeExpert
+    from rlpd_cli.datagen.mazes import MazeExpert
 
     task = get_task("pointmaze-umaze")
     expert = MazeExpert(task.make_env(0).unwrapped.maze)
@@ -307,7 +308,7 @@ def test_pointmaze_goal_is_a_termination_with_training_reward_zero_online_and_of
     """Issue 10 ruled these bugs out for the late collapse; they stay ruled out. Online: the step that reaches
     the goal terminates (mask 0) with training reward 0, every other step is -1; a time-out is a truncation.
     Offline: the embedded data has a termination exactly where the ball is within 0.45 of its goal."""
-    from rlpd_cli.data.generate import MazeExpert
+    from rlpd_cli.datagen.mazes import MazeExpert
 
     task = get_task("pointmaze-umaze")
     env = task.make_env(0)

@@ -1,4 +1,4 @@
-"""The embedded pixel dataset (rlpd_cli/data/pixel_behaviour.py): V-D4RL-format episodes of the shipped
+"""The embedded pixel dataset (rlpd_cli/datagen/pixels.py): V-D4RL-format episodes of the shipped
 cartpole-swingup state SAC policies, rendered by the pixel env's own pipeline.
 
 Small images and a long action repeat (32×32, AR 8: 125-step episodes) keep these to seconds; the
@@ -16,7 +16,11 @@ import pytest
 from typer.testing import CliRunner
 
 from rlpd_cli.cli import app
-from rlpd_cli.data.pixel_behaviour import BODIES, LEVELS, SHIPPED_POLICY_DIR, PixelDataset, write_pixels
+from rlpd_cli.data.catalogue import PIXEL_BODIES as BODIES
+from rlpd_cli.data.catalogue import PIXEL_LEVELS as LEVELS
+from rlpd_cli.data.catalogue import PIXEL_POLICY_DIR as SHIPPED_POLICY_DIR
+from rlpd_cli.data.catalogue import PixelDataset
+from rlpd_cli.datagen.pixels import write_pixels
 from rlpd_cli.errors import DatasetError
 from tests.test_runner import rlpd
 
@@ -119,9 +123,10 @@ def test_same_seed_writes_the_same_bytes_and_another_seed_other_data(tmp_path, e
 
 
 def test_generated_task_resolves_without_vd4rl_dir_and_trains_through_the_cli(tmp_path, store, monkeypatch):
-    from rlpd_cli.data.store import fetch_command, generate_dataset
-    from rlpd_cli.envs.registry import get_task, task_names
+    from rlpd_cli.data.store import fetch_command
+    from rlpd_cli.datagen import ensure_dataset, generate_dataset
     from rlpd_cli.results import find_run_dirs
+    from rlpd_cli.tasks.registry import get_task, task_names
 
     monkeypatch.delenv("VD4RL_DIR", raising=False)
     assert {f"dmc-cartpole-swingup-{level}-gen" for level in LEVELS} <= set(task_names())
@@ -132,10 +137,10 @@ def test_generated_task_resolves_without_vd4rl_dir_and_trains_through_the_cli(tm
     assert not task.dataset_available
     assert fetch_command(task.dataset) == f"`rlpd data generate {TASK}`"
     # first use generates it into the store (<root>/rlpd-vd4rl/main/...): here at test size
-    from rlpd_cli.data import generate
+    from rlpd_cli.data import catalogue
 
-    monkeypatch.setattr(generate, "pixel_datasets", lambda: {small().dataset_id: small()})
-    task.ensure_dataset()
+    monkeypatch.setattr(catalogue, "pixel_datasets", lambda: {small().dataset_id: small()})
+    ensure_dataset(task)
     folder = Path(store) / "minari" / "rlpd-vd4rl" / "main" / "cartpole_swingup" / "medium" / "64px"
     files = sorted(folder.glob("*.npz"))
     assert len(files) == 2 and not folder.with_name("64px.part").exists()

@@ -158,7 +158,7 @@ def test_pixel_task_horizon_follows_the_action_repeat_and_reward_scaling_keeps_f
     """A custom dm_control task's horizon is 1000 control steps / action repeat (the pixel buffer's frame
     ring is sized by it); IQL's reward scaling keeps pixel offline data pixel data (stacks by index)."""
     from rlpd_cli.data.pixels import PixelOfflineData
-    from rlpd_cli.envs.registry import get_task
+    from rlpd_cli.tasks.registry import get_task
 
     task = get_task(task_entry(pixel_dataset(tmp_path, episodes=2, length=5)))
     assert task.horizon == 125

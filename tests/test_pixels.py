@@ -276,7 +276,7 @@ def test_no_gl_backend_is_one_clear_error():
 # ---------------------------------------------------------------------------------------------------------
 
 def test_vd4rl_grid_is_registered_with_score_return_over_10():
-    from rlpd_cli.envs.registry import get_task, task_names
+    from rlpd_cli.tasks.registry import get_task, task_names
 
     names = [n for n in task_names() if n.startswith("vd4rl-")]
     assert len(names) == 15 and "vd4rl-humanoid-walk-medium-replay" in names

@@ -205,8 +205,8 @@ def test_a_stop_during_the_first_evaluation_resumes_without_logging_it_twice(alg
 
 
 def test_bc_reaches_the_behaviour_policy_score_on_a_generated_dataset(tmp_path, store):
-    from rlpd_cli.data.store import generate_dataset
-    from rlpd_cli.envs.registry import get_task
+    from rlpd_cli.datagen import generate_dataset
+    from rlpd_cli.tasks.registry import get_task
 
     generate_dataset("pointmaze-umaze-expert")  # 20 noisy scripted-expert episodes, start -> goal
     task = get_task(TaskEntry(name="pointmaze-umaze-expert"))

@@ -172,7 +172,7 @@ import json, sys
 import numpy as np
 from rlpd_cli.video import use_headless_gl
 use_headless_gl()
-from rlpd_cli.envs.registry import get_task
+from rlpd_cli.tasks.registry import get_task
 out = {}
 for name in sys.argv[1:]:
     env = get_task(name).make_env(0, eval=True, render_size=48)

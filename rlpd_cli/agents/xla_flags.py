@@ -12,6 +12,8 @@ import os
 import platform
 from pathlib import Path
 
+from rlpd_cli.paths import user_cache_root
+
 # YNNPACK takes only the dots; row reductions (LayerNorm statistics, bias gradients) stay with XLA's own
 # emitters, which are faster for them here.
 CPU_XLA_FLAGS: tuple[str, ...] = ("--xla_cpu_experimental_ynn_fusion_type=individual_dot",)
@@ -43,8 +45,6 @@ def compile_cache_dir() -> Path | None:
     if setting:
         root = Path(setting).expanduser()
     else:
-        from rlpd_cli.data.offline import user_cache_root  # RLPD_CACHE_DIR, ~/.cache/rlpd by default
-
         root = user_cache_root() / "xla"
     return root / f"{platform.machine()}-{_cpu_fingerprint()}"
 

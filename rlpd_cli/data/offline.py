@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from rlpd_cli.errors import DatasetError
+from rlpd_cli.paths import user_cache_root
 
 CACHE_VERSION = 1
 # Arrays of the cache; `success` is optional (Adroit's info['success'], used by the binary reward).
@@ -207,10 +208,6 @@ def _fingerprint(paths: list[Path]) -> str:
                 st = f.stat()
                 parts.append(f"{f}:{st.st_size}:{st.st_mtime_ns}")
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:16]
-
-
-def user_cache_root() -> Path:
-    return Path(os.environ.get("RLPD_CACHE_DIR", Path.home() / ".cache" / "rlpd"))
 
 
 def cached_episodes(cache_dir: Path, sources: list[Path], build: Callable[[], RawEpisodes]) -> RawEpisodes:

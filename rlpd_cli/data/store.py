@@ -8,10 +8,10 @@ A dataset reference (what a task or a suite's `dataset:` names) is one of:
 - `vd4rl/<domain_task>/<level>`, a V-D4RL 64px folder of npz episodes in `$VD4RL_DIR/main/...` or in
   `<minari root>/vd4rl/main/...` (where `rlpd data import DIR` puts it); see vd4rl.py;
 - a path to a Minari dataset directory, to a D4RL-layout `.hdf5` file, or to a folder of V-D4RL npz episodes.
-The embedded datasets (`rlpd/pointmaze-*`, and `rlpd/<body>/<level>-v0` rolled out from the shipped
-behaviour policies) are Minari datasets that `generate_dataset` writes with minari's
-own API on first use; the embedded pixel datasets (`rlpd-vd4rl/<domain_task>/<level>`, pixel_behaviour.py)
-are V-D4RL-format npz folders written the same way, on first use; nothing else is ever fetched implicitly.
+The embedded datasets (catalogue.py: `rlpd/pointmaze-*`, and `rlpd/<body>/<level>-v0` rolled out from the
+shipped behaviour policies) are Minari datasets that `rlpd_cli.datagen` writes with minari's own API on first
+use, through `write_once` here; the embedded pixel datasets (`rlpd-vd4rl/<domain_task>/<level>`) are V-D4RL-format
+npz folders written the same way; nothing else is ever fetched implicitly.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from rlpd_cli.data.generate import all_embedded, find_embedded
+from rlpd_cli.data.catalogue import EmbeddedDataset, LocomotionDataset, PixelDataset, all_embedded, find_embedded
 from rlpd_cli.data.offline import RawEpisodes, cached_episodes, concat_episodes
 from rlpd_cli.data.sources import minari_data_path, read_d4rl_hdf5, read_minari
 from rlpd_cli.data.vd4rl import (
@@ -37,6 +37,9 @@ from rlpd_cli.data.vd4rl import (
     where_looked_vd4rl,
 )
 from rlpd_cli.errors import DatasetError, DatasetNameError
+
+# An embedded dataset's spec (rlpd_cli/data/catalogue.py); rlpd_cli.datagen writes them.
+EmbeddedSpec = EmbeddedDataset | LocomotionDataset | PixelDataset
 
 HDF5_SUFFIXES = (".hdf5", ".h5")
 
@@ -195,14 +198,11 @@ def _episodes(ref: str, path: Path) -> int | None:
 
 
 def list_datasets(known: Sequence[str] = ()) -> list[dict]:
-    """Every dataset the registry knows (`known`; default: all tasks' datasets) plus every local one.
+    """The datasets in `known` (the task registry's: `tasks.registry.known_dataset_refs()`), every embedded
+    one and every local one.
 
     Rows: id, local, size_mb, path, episodes (None when not local), source (minari | d4rl | embedded).
     """
-    if not known:
-        from rlpd_cli.envs.registry import known_dataset_refs
-
-        known = known_dataset_refs()
     embedded = all_embedded()
     ids = list(dict.fromkeys([*known, *embedded]))
     root = datasets_root()
@@ -302,49 +302,49 @@ def import_dataset(path: str, dataset_id: str | None = None) -> str:
     return dataset_id
 
 
-def generate_dataset(name: str, progress: Callable[[int, int], None] | None = None, force: bool = False) -> str:
-    """Generate an embedded dataset (by id or short name) into the store; returns its id.
+def generated_target(spec: EmbeddedSpec) -> Path:
+    """Where an embedded dataset lives in the store (a Minari dataset dir, or the pixel data's 64px folder)."""
+    if isinstance(spec, PixelDataset):
+        return spec.target(datasets_root())
+    return datasets_root() / spec.dataset_id
 
-    Already there (and readable) -> returns at once unless `force`. A partial directory left by a failed
-    create (it would block the id in minari) is removed first and after a failure.
+
+def is_generated(spec: EmbeddedSpec) -> bool:
+    """The dataset is in the store, complete."""
+    target = generated_target(spec)
+    if isinstance(spec, PixelDataset):
+        return target.exists() and spec.is_complete(target)
+    data = minari_data_path(target)
+    return data is not None and (data / "main_data.hdf5").exists()
+
+
+def write_once(spec: EmbeddedSpec, write: Callable[[], object], force: bool = False) -> str:
+    """Run `write()` (which writes `spec` into the store) unless the dataset is there already; returns its id.
+
+    Workers starting together must not generate the same dataset twice, or read a half-written one: a lock per
+    dataset. Already there (and complete) -> returns at once unless `force`. A partial directory left by a
+    failed write (it would block the id in minari) is removed first and after a failure.
     """
-    spec = find_embedded(name)
-    if spec is None:
-        names = ", ".join(d.name for d in all_embedded().values())
-        raise DatasetNameError(f"no embedded dataset named {name!r}", hint=f"embedded datasets: {names}")
-    return generate_spec(spec, progress, force)
-
-
-def generate_spec(spec, progress: Callable[[int, int], None] | None = None, force: bool = False) -> str:
-    """Write a dataset spec (anything with dataset_id, name and write(progress=...)) into the store, once.
-
-    A spec that is not a Minari dataset says where it lives and when it is complete (`target()`,
-    `is_complete(path)`: the V-D4RL-format pixel data of pixel_behaviour.py)."""
-    target = spec.target() if hasattr(spec, "target") else datasets_root() / spec.dataset_id
-    # Workers starting together must not generate the same dataset twice (or read a half-written one).
     lock_dir = datasets_root() / ".rlpd-locks"
     lock_dir.mkdir(parents=True, exist_ok=True)
     with open(lock_dir / f"{spec.name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         try:
-            return _generate_locked(spec, target, progress, force)
+            return _write_locked(spec, write, force)
         finally:
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
-def _generate_locked(spec, target: Path, progress, force: bool) -> str:
-    if hasattr(spec, "is_complete"):
-        complete = spec.is_complete(target)
-    else:
-        complete = minari_data_path(target) is not None and (minari_data_path(target) / "main_data.hdf5").exists()
-    if target.exists() and not force and complete:
+def _write_locked(spec: EmbeddedSpec, write: Callable[[], object], force: bool) -> str:
+    target = generated_target(spec)
+    if not force and is_generated(spec):
         return spec.dataset_id
     if target.exists():
         shutil.rmtree(target)
     root_env = os.environ.get("MINARI_DATASETS_PATH")
     os.environ["MINARI_DATASETS_PATH"] = str(datasets_root())
     try:
-        spec.write(progress=progress)
+        write()
     except Exception as exc:
         shutil.rmtree(target, ignore_errors=True)
         raise DatasetError(f"generating {spec.dataset_id} failed: {type(exc).__name__}: {exc}") from exc

@@ -15,7 +15,6 @@ and with `wait` follows it; a run is counted done only when its status.json says
 from __future__ import annotations
 
 import shutil
-import signal
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -23,13 +22,12 @@ from pathlib import Path
 
 from rich.console import Console
 
+from rlpd_cli.launch.local import run_local
 from rlpd_cli.launch.progress import ProgressView
+from rlpd_cli.launch.ray import run_ray
+from rlpd_cli.launch.slurm import run_slurm
 from rlpd_cli.plan import PlannedRun
 from rlpd_cli.results import RunDir
-from rlpd_cli.worker import EXIT_BUSY
-
-LOG_TAIL_LINES = 20
-
 
 # A run this launcher planned but found being run by another launcher (two `rlpd run` on one results root).
 ELSEWHERE = "running elsewhere"
@@ -77,36 +75,6 @@ def prepare(runs: list[PlannedRun], force: bool) -> tuple[list[PlannedRun], list
         run.run_dir.update_status(state="queued", total_steps=run.spec.budget.steps)
         todo.append(run)
     return todo, skipped, elsewhere
-
-
-def finalize(run_dir: RunDir, returncode: int | None, note: str = "") -> str:
-    """Record what a worker could not: a kill by signal, or an exit without a final state."""
-    state = run_dir.state
-    if state in ("done", "failed", "diverged", "interrupted") or returncode == EXIT_BUSY:
-        return state
-    if returncode is not None and returncode < 0:
-        sig = signal.Signals(-returncode).name
-        why = f"worker killed by {sig}" + (" (out of memory? the kernel's OOM killer sends SIGKILL)"
-                                           if sig == "SIGKILL" else "")
-    else:
-        why = f"worker exited with code {returncode} without recording a result"
-    tail = log_tail(run_dir.worker_log)
-    run_dir.update_status(state="failed", error=f"{why}{note}" + (f"\n{tail}" if tail else ""),
-                          finished_at=time.time())
-    return "failed"
-
-
-def mark_interrupted(run_dir: RunDir) -> None:
-    """After Ctrl-C: a run that did not end on its own resumes from its checkpoint next time."""
-    if run_dir.state not in ("done", "failed", "diverged"):
-        run_dir.update_status(state="interrupted", error="interrupted; rerun the same command to resume")
-
-
-def log_tail(path: Path, lines: int = LOG_TAIL_LINES) -> str:
-    try:
-        return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
-    except FileNotFoundError:
-        return ""
 
 
 Backend = Callable[[list[PlannedRun], ProgressView], bool]
@@ -176,20 +144,14 @@ def start_order(runs: list[PlannedRun]) -> list[PlannedRun]:
 
 
 def local_backend(workers: int, cpus: list[int] | None = None) -> Backend:
-    from rlpd_cli.launch.local import run_local
-
     return lambda runs, view: run_local(runs, view, workers=workers, cpus=cpus)
 
 
 def ray_backend(workers: int, address: str | None, cpus_per_run: int = 1, gpus_per_run: float = 0) -> Backend:
-    from rlpd_cli.launch.ray import run_ray
-
     return lambda runs, view: run_ray(runs, view, workers=workers, address=address,
                                       cpus_per_run=cpus_per_run, gpus_per_run=gpus_per_run)
 
 
 def slurm_backend(workers: int, folder: Path, parameters: dict, cluster: str | None = None) -> Backend:
-    from rlpd_cli.launch.slurm import run_slurm
-
     return lambda runs, view: run_slurm(runs, view, workers=workers, folder=folder, parameters=parameters,
                                         cluster=cluster)

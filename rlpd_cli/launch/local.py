@@ -9,7 +9,7 @@ import sys
 import time
 from dataclasses import dataclass
 
-from rlpd_cli.launch import finalize, mark_interrupted
+from rlpd_cli.launch.outcome import finalize, mark_interrupted
 from rlpd_cli.launch.progress import ProgressView
 from rlpd_cli.plan import PlannedRun
 

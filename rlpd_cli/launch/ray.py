@@ -7,7 +7,7 @@ from their status.json files, exactly as for local runs.
 from __future__ import annotations
 
 from rlpd_cli.errors import RlpdError
-from rlpd_cli.launch import finalize, mark_interrupted
+from rlpd_cli.launch.outcome import finalize, mark_interrupted
 from rlpd_cli.launch.progress import ProgressView
 from rlpd_cli.plan import PlannedRun
 

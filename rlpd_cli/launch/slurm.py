@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from rlpd_cli.errors import RlpdError
-from rlpd_cli.launch import finalize, mark_interrupted
+from rlpd_cli.launch.outcome import finalize, mark_interrupted
 from rlpd_cli.launch.progress import ProgressView
 from rlpd_cli.plan import PlannedRun
 

@@ -22,78 +22,11 @@ from __future__ import annotations
 import copy
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
-from rlpd_cli.data.behaviour import LocomotionDataset, generated_datasets
-from rlpd_cli.data.pixel_behaviour import PixelDataset, pixel_datasets
+from rlpd_cli.data.catalogue import POINTMAZE_ENV_IDS, POINTMAZE_HORIZONS, EmbeddedDataset, eval_env_kwargs, plain_map
 from rlpd_cli.envs.mazes import POINTMAZE_EVAL_MAPS, G, R
-
-# Far-apart fixed evaluation pairs (random pairs give an untrained policy 0-0.3 success, measured).
-POINTMAZE_ENV_IDS = {"umaze": "PointMaze_UMaze-v3", "medium": "PointMaze_Medium-v3", "large": "PointMaze_Large-v3"}
-# gymnasium-robotics' own time limits for these mazes.
-POINTMAZE_HORIZONS = {"umaze": 300, "medium": 600, "large": 800}
-
-
-@dataclass(frozen=True)
-class EmbeddedDataset:
-    """A dataset we generate instead of download."""
-
-    dataset_id: str
-    maze: str  # umaze | medium | large
-    kind: str  # diverse | expert
-    size: int  # transitions (diverse) or episodes (expert)
-    noise: float = 0.2
-    seed: int = 0
-
-    @property
-    def name(self) -> str:
-        return self.dataset_id.split("/", 1)[1].rsplit("-v", 1)[0]
-
-    @property
-    def task(self) -> str:
-        """The registered task that trains on it (pointmaze-umaze-diverse -> pointmaze-umaze)."""
-        return self.name.removesuffix("-diverse")
-
-    def write(self, dataset_id: str | None = None, progress: Callable[[int, int], None] | None = None) -> str:
-        return write_embedded(self, dataset_id, progress)
-
-
-EMBEDDED: dict[str, EmbeddedDataset] = {d.dataset_id: d for d in (
-    # Sizes keep first-use generation to seconds on one core (~20k env steps/s).
-    EmbeddedDataset("rlpd/pointmaze-umaze-diverse-v0", "umaze", "diverse", 50_000),
-    EmbeddedDataset("rlpd/pointmaze-medium-diverse-v0", "medium", "diverse", 150_000),
-    EmbeddedDataset("rlpd/pointmaze-large-diverse-v0", "large", "diverse", 300_000),
-    EmbeddedDataset("rlpd/pointmaze-umaze-expert-v0", "umaze", "expert", 20, noise=0.1),
-    EmbeddedDataset("rlpd/pointmaze-medium-expert-v0", "medium", "expert", 30, noise=0.1),
-)}
-
-
-def all_embedded() -> dict[str, EmbeddedDataset | LocomotionDataset | PixelDataset]:
-    """EMBEDDED plus the D4RL-style locomotion datasets of the behaviour policies in place (behaviour.py) and
-    the V-D4RL-style pixel datasets of the shipped dm_control behaviour policies (pixel_behaviour.py)."""
-    return {**EMBEDDED, **generated_datasets(), **pixel_datasets()}
-
-
-def find_embedded(name: str) -> EmbeddedDataset | LocomotionDataset | PixelDataset | None:
-    """By dataset id ('rlpd/pointmaze-umaze-diverse-v0'), short name ('pointmaze-umaze-diverse') or the
-    name of the task that uses it ('pointmaze-umaze')."""
-    every = all_embedded()
-    if name in every:
-        return every[name]
-    return next((d for d in every.values() if name in (d.name, d.task)), None)
-
-
-def plain_map(maze_map: list[list]) -> list[list]:
-    """The maze with its reset/goal marks removed (every free cell can be a start or a goal)."""
-    return [[1 if c == 1 else 0 for c in row] for row in maze_map]
-
-
-def eval_env_kwargs(maze: str) -> dict:
-    """gym.make kwargs of the fixed start/goal env the PointMaze tasks train online in and evaluate on."""
-    return {"maze_map": POINTMAZE_EVAL_MAPS[maze], "continuing_task": False, "reset_target": False,
-            "max_episode_steps": POINTMAZE_HORIZONS[maze]}
 
 
 class MazeExpert:

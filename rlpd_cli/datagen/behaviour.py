@@ -44,54 +44,18 @@ import signal
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rlpd_cli.errors import DatasetError, DatasetNameError
-
-# The shipped behaviour policies; $RLPD_BEHAVIOUR_POLICIES points the registry at another such dir (e.g. the
-# --policies of your own `rlpd data train-behaviour hopper`), read when the tasks are resolved.
-SHIPPED_POLICY_DIR = Path(__file__).with_name("policies")
-
-
-def policy_dir(shipped: Path = SHIPPED_POLICY_DIR) -> Path:
-    """$RLPD_BEHAVIOUR_POLICIES if set, else `shipped` (the locomotion policies; pixel_behaviour.py passes its own)."""
-    env = os.environ.get("RLPD_BEHAVIOUR_POLICIES")
-    return Path(env).expanduser() if env else shipped
-LEVELS = ("random", "medium", "medium-replay", "expert", "medium-expert")
-HORIZON = 1000  # gymnasium's time limit for these bodies (and D4RL's)
-
-
-@dataclass(frozen=True)
-class Body:
-    """A MuJoCo body we train a behaviour policy for."""
-
-    name: str
-    env_id: str
-    train_steps: int  # the documented budget of `rlpd data train-behaviour`
-    d4rl_expert: float  # D4RL's expert reference return, quoted next to ours
-    d4rl_random: float
-
-
-BODIES: dict[str, Body] = {b.name: b for b in (
-    Body("hopper", "Hopper-v5", 200_000, 3234.3, -20.272305),
-    Body("halfcheetah", "HalfCheetah-v5", 200_000, 12135.0, -280.178953),
-    Body("walker2d", "Walker2d-v5", 200_000, 4592.3, 1.629008),
-)}
-
-
-def resolve_body(name: str, env_id: str | None = None) -> Body:
-    """A known body, or your own: any name with a gymnasium env id."""
-    if env_id is not None:
-        known = BODIES.get(name)
-        return Body(name, env_id, known.train_steps if known else 200_000, float("nan"), float("nan"))
-    if name not in BODIES:
-        raise DatasetNameError(f"no behaviour body named {name!r}",
-                           hint=f"bodies: {', '.join(BODIES)}; for your own env give --env ENV_ID")
-    return BODIES[name]
+from rlpd_cli import agents
+from rlpd_cli.agents.config import AgentConfig, resolve_agent
+from rlpd_cli.checkpointing import Checkpoint, LoopState, check_finite
+from rlpd_cli.data.buffer import MixedSampler, ReplayBuffer
+from rlpd_cli.data.catalogue import BODIES, HORIZON, policy_path, record_path, replay_path, resolve_body
+from rlpd_cli.errors import DatasetError
+from rlpd_cli.specs import with_legacy_values
 
 
 def check_spaces(env, env_id: str) -> None:
@@ -104,14 +68,13 @@ def check_spaces(env, env_id: str) -> None:
                            hint="the behaviour-data generator handles envs with flat Box observations")
 
 
+
 # ---------------------------------------------------------------------------------------------------------
 # The behaviour learner
 # ---------------------------------------------------------------------------------------------------------
 
 def behaviour_config(act_dim: int):
     """Plain SAC (the `sac` algo preset) with the target entropy -dim(A)."""
-    from rlpd_cli.agents.config import resolve_agent
-
     return resolve_agent([{"algo": "sac", "target_entropy": -float(act_dim)}])
 
 
@@ -214,10 +177,6 @@ def train_behaviour(body: str, work_dir: Path, steps: int | None = None, env_id:
     """
     import jax
 
-    from rlpd_cli import agents
-    from rlpd_cli.data.buffer import MixedSampler, ReplayBuffer
-    from rlpd_cli.specs import with_legacy_values
-    from rlpd_cli.train import Checkpoint, LoopState, check_finite
 
     spec = resolve_body(body, env_id)
     steps = steps or spec.train_steps
@@ -338,7 +297,6 @@ def _grow(buffer, capacity: int):
     """A resumed run may have been asked for more steps than it was started with."""
     if buffer.capacity >= capacity:
         return buffer
-    from rlpd_cli.data.buffer import ReplayBuffer
 
     bigger = ReplayBuffer(buffer.obs_dim, buffer.act_dim, capacity)
     bigger._insert_many(buffer.gather(np.arange(buffer.size)))
@@ -374,8 +332,6 @@ def load_params(path: Path) -> tuple[Any, Any, int, int]:
     """(actor params, agent config, obs_dim, act_dim) of a file written by `save_params`."""
     from flax import serialization
 
-    from rlpd_cli.agents.config import AgentConfig
-    from rlpd_cli.specs import with_legacy_values
 
     try:
         payload = serialization.msgpack_restore(Path(path).read_bytes())
@@ -484,22 +440,6 @@ def rollout(env_id: str, act: Callable[[np.ndarray, np.ndarray], np.ndarray] | N
     return out
 
 
-# ---------------------------------------------------------------------------------------------------------
-# Choosing medium and expert, and the shipped files
-# ---------------------------------------------------------------------------------------------------------
-
-def record_path(policy_dir: Path, body: str) -> Path:
-    return Path(policy_dir) / f"{body}.json"
-
-
-def policy_path(policy_dir: Path, body: str, level: str) -> Path:
-    return Path(policy_dir) / f"{body}-{level}.msgpack"
-
-
-def replay_path(policy_dir: Path, body: str) -> Path:
-    return Path(policy_dir) / f"{body}-medium-replay.npz"
-
-
 def _cpu_name() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -598,15 +538,6 @@ def finalize_behaviour(work_dir: Path, policy_dir: Path, final_episodes: int = 1
     return record
 
 
-def read_record(policy_dir: Path, body: str) -> dict[str, Any]:
-    path = record_path(policy_dir, body)
-    if not path.exists():
-        hint = (f"retrain it: `rlpd data train-behaviour {body}`" if body in BODIES else
-                f"train one: `rlpd data train-behaviour {body} --env ENV_ID`")
-        raise DatasetError(f"no behaviour policies for {body!r} in {policy_dir}", hint=hint)
-    return json.loads(path.read_text())
-
-
 def load_replay(policy_dir: Path, body: str) -> list[dict]:
     """The shipped medium-replay stream split into episodes (observations [T+1, d] each)."""
     with np.load(replay_path(policy_dir, body)) as f:
@@ -623,176 +554,3 @@ def load_replay(policy_dir: Path, body: str) -> list[dict]:
         })
         start = end + 1
     return episodes
-
-
-# ---------------------------------------------------------------------------------------------------------
-# The datasets
-# ---------------------------------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class LocomotionDataset:
-    """A generated D4RL-style dataset: `level` of `body`, from the behaviour policies in `policy_dir`."""
-
-    body: str
-    level: str  # random | medium | medium-replay | expert | medium-expert | expert-narrow
-    size: int  # transitions per rolled-out part (episodes for expert-narrow); medium-replay: the whole buffer
-    seed: int = 0
-    policy_dir: Path = field(default_factory=policy_dir)
-
-    @property
-    def dataset_id(self) -> str:
-        return f"rlpd/{self.body}/{self.level}-v0"
-
-    @property
-    def name(self) -> str:
-        return f"{self.body}-{self.level}-gen"
-
-    @property
-    def task(self) -> str:
-        return self.name
-
-    def write(self, dataset_id: str | None = None, progress: Callable[[int, int], None] | None = None) -> str:
-        return write_locomotion(self, dataset_id, progress)
-
-
-DATASET_SIZE = 100_000  # transitions of random / medium / expert (D4RL: 1M; seconds to roll out here)
-NARROW_EPISODES = 15
-
-
-def shipped_bodies() -> tuple[str, ...]:
-    """The bodies with behaviour policies in `policy_dir()` (the shipped ones unless overridden)."""
-    return tuple(b for b in BODIES if record_path(policy_dir(), b).exists())
-
-
-def generated_datasets() -> dict[str, LocomotionDataset]:
-    """The registered generated datasets, by dataset id: every level of every shipped body, and its narrow
-    expert data (NARROW_EPISODES episodes of the expert)."""
-    out = {}
-    for body in shipped_bodies():
-        for level in LEVELS:
-            out[f"rlpd/{body}/{level}-v0"] = LocomotionDataset(body, level, DATASET_SIZE)
-        narrow = LocomotionDataset(body, "expert-narrow", NARROW_EPISODES)
-        out[narrow.dataset_id] = narrow
-    return out
-
-
-def level_episodes(spec: LocomotionDataset, progress: Callable[[int, int], None] | None = None) -> list[dict]:
-    """The episodes of one dataset (medium-expert: medium's then expert's, the same episodes as theirs)."""
-    record = read_record(spec.policy_dir, spec.body)
-    env_id = record["env_id"]
-    env = make_env(env_id)
-    act_dim = env.action_space.shape[0]
-    env.close()
-    if spec.level == "medium-replay":
-        if not replay_path(spec.policy_dir, spec.body).exists():
-            raise DatasetError(f"no medium-replay stream for {spec.body!r} in {spec.policy_dir}")
-        return load_replay(spec.policy_dir, spec.body)
-    if spec.level == "medium-expert":
-        parts = [dataclass_replace(spec, level="medium"), dataclass_replace(spec, level="expert")]
-        return [ep for part in parts for ep in level_episodes(part, progress)]
-    if spec.level == "random":
-        act = None
-    else:
-        policy = "expert" if spec.level == "expert-narrow" else spec.level
-        path = policy_path(spec.policy_dir, spec.body, policy)
-        if not path.exists():
-            raise DatasetError(f"no {policy} policy for {spec.body!r} in {spec.policy_dir} ({path.name})")
-        params, *_ = load_params(path)
-        act = NumpyActor(params)
-    if spec.level == "expert-narrow":
-        return rollout(env_id, act, act_dim, episodes=spec.size, seed=spec.seed, progress=progress)
-    return rollout(env_id, act, act_dim, transitions=spec.size, seed=spec.seed, progress=progress)
-
-
-def dataclass_replace(spec: LocomotionDataset, **changes: Any) -> LocomotionDataset:
-    import dataclasses
-
-    return dataclasses.replace(spec, **changes)
-
-
-DESCRIPTIONS = {
-    "random": "uniform random actions",
-    "medium": "stochastic rollouts of the SAC policy stopped at about a third of the expert's return",
-    "medium-replay": "the SAC training run's replay buffer from its first step up to the medium policy "
-                     "(uniform warm-up steps included)",
-    "expert": "stochastic rollouts of the best SAC policy of the training run",
-    "medium-expert": "the medium and expert datasets concatenated",
-    "expert-narrow": "a handful of stochastic episodes of the expert policy (narrow demonstrations)",
-}
-
-
-def write_locomotion(spec: LocomotionDataset, dataset_id: str | None = None,
-                     progress: Callable[[int, int], None] | None = None) -> str:
-    """Roll out `spec` and write it with minari's own API (ref scores from the behaviour record)."""
-    import copy
-
-    import gymnasium as gym
-    import minari
-    from minari.data_collector import EpisodeBuffer
-
-    from rlpd_cli.envs.wrappers import quiet, register_envs
-
-    register_envs()
-    dataset_id = dataset_id or spec.dataset_id
-    record = read_record(spec.policy_dir, spec.body)
-    episodes = level_episodes(spec, progress)
-    env_spec = copy.deepcopy(gym.spec(record["env_id"]))
-    env_spec.max_episode_steps = HORIZON
-    obs_space = gym.make(env_spec).observation_space
-    buffers = [EpisodeBuffer(
-        id=i, seed=ep["seed"],
-        observations=np.asarray(ep["observations"], obs_space.dtype),
-        actions=np.asarray(ep["actions"], np.float32), rewards=list(ep["rewards"]),
-        terminations=list(ep["terminations"]), truncations=list(ep["truncations"]), infos={},
-    ) for i, ep in enumerate(episodes)]
-    returns = [float(np.sum(ep["rewards"])) for ep in episodes]
-    steps = sum(len(ep["rewards"]) for ep in episodes)
-    with quiet():
-        minari.create_dataset_from_buffers(
-            dataset_id=dataset_id, buffer=buffers, env=env_spec, eval_env=env_spec,
-            algorithm_name=f"rlpd-sac-behaviour-{spec.level}", author="rlpd",
-            code_permalink="rlpd_cli/data/behaviour.py",
-            ref_min_score=record["ref_min_score"], ref_max_score=record["ref_max_score"],
-            description=(f"D4RL-style {spec.level} data for {record['env_id']}: {DESCRIPTIONS[spec.level]}. "
-                         f"{len(buffers)} episodes, {steps} transitions, mean episode return "
-                         f"{np.mean(returns):.1f}. Behaviour policy: {record['algorithm']}, trained "
-                         f"{record['trained_steps']} env steps (medium at {record['medium_step']}, expert at "
-                         f"{record['expert_step']}). Reference scores: uniform-random return "
-                         f"{record['ref_min_score']:.1f}, expert return {record['ref_max_score']:.1f}. "
-                         f"Generated by rlpd, seed {spec.seed}."),
-        )
-    return dataset_id
-
-
-def generate_from_policies(body: str, policy_dir: Path, level: str, size: int = DATASET_SIZE, seed: int = 0,
-                           progress: Callable[[int, int], None] | None = None, force: bool = False) -> str:
-    """Your own env: roll out `level` of the policies `rlpd data train-behaviour BODY` wrote into
-    `policy_dir`, as the Minari dataset rlpd/BODY/LEVEL-v0 in the store. Returns its id."""
-    from rlpd_cli.data.store import generate_spec
-
-    if level not in LEVELS:
-        raise DatasetError(f"unknown level {level!r}", hint=f"levels: {', '.join(LEVELS)}")
-    read_record(Path(policy_dir), body)  # a clear error before any work
-    return generate_spec(LocomotionDataset(body, level, size, seed, Path(policy_dir)), progress, force)
-
-
-def dataset_summary(dataset_id: str) -> str:
-    """'N episodes, M transitions, mean return R (ref lo / hi)' of a local Minari dataset."""
-    import h5py
-
-    from rlpd_cli.data.sources import minari_data_path
-    from rlpd_cli.data.store import resolve
-
-    path = resolve(dataset_id)
-    data = minari_data_path(path) if path is not None else None
-    if data is None:
-        return ""
-    meta = json.loads((data / "metadata.json").read_text())
-    with h5py.File(data / "main_data.hdf5", "r") as f:
-        returns = [float(np.sum(f[k]["rewards"][:])) for k in f]
-    text = (f"{meta.get('total_episodes')} episodes, {meta.get('total_steps')} transitions, mean return "
-            f"{np.mean(returns):.1f}")
-    if meta.get("ref_min_score") is not None and meta.get("ref_max_score") is not None:
-        lo, hi = meta["ref_min_score"], meta["ref_max_score"]
-        text += f" (normalized {100 * (np.mean(returns) - lo) / (hi - lo):.1f}; refs {lo:.1f} / {hi:.1f})"
-    return text

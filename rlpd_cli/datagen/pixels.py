@@ -34,110 +34,16 @@ import shutil
 import uuid
 import zipfile
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from datetime import datetime, timedelta
 from pathlib import Path
 
 import numpy as np
 
+from rlpd_cli.data.catalogue import PIXEL_BODIES, PIXEL_LEVELS, PixelDataset, policy_path, read_record
+from rlpd_cli.data.store import datasets_root, resolve
+from rlpd_cli.data.vd4rl import episode_files
+from rlpd_cli.datagen.behaviour import NumpyActor, load_params, rollout
 from rlpd_cli.errors import DatasetError
-
-SHIPPED_POLICY_DIR = Path(__file__).with_name("dmc_policies")
-
-
-def pixel_policy_dir() -> Path:
-    """The shipped policies; $RLPD_BEHAVIOUR_POLICIES (behaviour.py) replaces them, as it replaces the
-    locomotion ones: a `--policies` dir of your own `rlpd data train-behaviour cartpole-swingup ...`."""
-    from rlpd_cli.data.behaviour import policy_dir
-
-    return policy_dir(SHIPPED_POLICY_DIR)
-
-
-LEVELS = ("random", "medium", "expert")
-EPISODES = 20  # per level: 10k transitions (V-D4RL: 100k-200k); see `rlpd data generate`'s timing in README
-
-
-@dataclass(frozen=True)
-class PixelBody:
-    """A dm_control task with a shipped state behaviour policy, and how it was trained (RETRAIN)."""
-
-    task: str  # dm_control DOMAIN-TASK
-    steps: int
-    eval_every: int
-    start_training: int
-
-    @property
-    def env_id(self) -> str:
-        return f"dmc:{self.task}"
-
-    @property
-    def retrain(self) -> str:
-        return (f"rlpd data train-behaviour {self.task} --env {self.env_id} --steps {self.steps} "
-                f"--eval-every {self.eval_every} --start-training {self.start_training} "
-                f"--policies rlpd_cli/data/dmc_policies")
-
-
-BODIES: dict[str, PixelBody] = {b.task: b for b in (
-    PixelBody("cartpole-swingup", steps=60_000, eval_every=2_000, start_training=2_000),
-)}
-
-
-@dataclass(frozen=True)
-class PixelDataset:
-    """`level` of the dm_control `env` task from pixels, rolled out from the behaviour policies."""
-
-    env: str  # dm_control DOMAIN-TASK, e.g. cartpole-swingup
-    level: str  # random | medium | expert
-    episodes: int = EPISODES
-    seed: int = 0
-    image_size: int = 64  # V-D4RL's; smaller only in tests
-    action_repeat: int = 2
-    policy_dir: Path = field(default_factory=pixel_policy_dir)
-
-    @property
-    def dataset_id(self) -> str:
-        from rlpd_cli.data.vd4rl import GENERATED_ROOT
-
-        return f"{GENERATED_ROOT}/{self.env.replace('-', '_')}/{self.level}"
-
-    @property
-    def name(self) -> str:
-        return f"dmc-{self.env}-{self.level}-gen"
-
-    @property
-    def task(self) -> str:
-        return self.name
-
-    def target(self) -> Path:
-        """The 64px folder in the store."""
-        from rlpd_cli.data.store import datasets_root
-        from rlpd_cli.data.vd4rl import vd4rl_folders
-
-        return vd4rl_folders(self.dataset_id, datasets_root())[0]
-
-    def is_complete(self, path: Path) -> bool:
-        from rlpd_cli.data.vd4rl import episode_files
-
-        return len(episode_files(path)) == self.episodes
-
-    def write(self, dataset_id: str | None = None, progress: Callable[[int, int], None] | None = None) -> str:
-        if dataset_id not in (None, self.dataset_id):  # the folder is the id: write_pixels(folder=...) for others
-            raise ValueError(f"{self.name} is written as {self.dataset_id}, not {dataset_id}")
-        write_pixels(self, progress)
-        return self.dataset_id
-
-
-def pixel_datasets() -> dict[str, PixelDataset]:
-    """Every level of every task whose behaviour policies are in place (pixel_policy_dir), by dataset id."""
-    from rlpd_cli.data.behaviour import record_path
-
-    out = {}
-    for task in BODIES:
-        if record_path(pixel_policy_dir(), task).exists():
-            for level in LEVELS:
-                spec = PixelDataset(task, level)
-                out[spec.dataset_id] = spec
-    return out
 
 
 def episode_name(seed: int, k: int, rows: int) -> str:
@@ -161,18 +67,16 @@ def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
 def behaviour_actor(spec: PixelDataset):
     """The NumpyActor of `spec.level` (None for random), with a clear error when the files are missing."""
-    from rlpd_cli.data.behaviour import NumpyActor, load_params, policy_path, read_record
-
-    if spec.level not in LEVELS:
+    if spec.level not in PIXEL_LEVELS:
         raise DatasetError(f"unknown level {spec.level!r} for the pixel data of {spec.env}",
-                           hint=f"levels: {', '.join(LEVELS)}")
+                           hint=f"levels: {', '.join(PIXEL_LEVELS)}")
     record = read_record(spec.policy_dir, spec.env)
     if spec.level == "random":
         return None, record
     path = policy_path(spec.policy_dir, spec.env, spec.level)
     if not path.exists():
         raise DatasetError(f"no {spec.level} policy for {spec.env!r} in {spec.policy_dir} ({path.name})",
-                           hint=f"retrain: `{BODIES[spec.env].retrain}`" if spec.env in BODIES else None)
+                           hint=f"retrain: `{PIXEL_BODIES[spec.env].retrain}`" if spec.env in PIXEL_BODIES else None)
     params, *_ = load_params(path)
     return NumpyActor(params), record
 
@@ -181,7 +85,7 @@ def write_pixels(spec: PixelDataset, progress: Callable[[int, int], None] | None
                  folder: Path | None = None) -> Path:
     """Roll out `spec` in RecordingDMCEnv and write its V-D4RL episodes into `folder` (default: the store's
     64px folder), atomically (a `.part` folder renamed at the end). Returns the folder."""
-    from rlpd_cli.data.behaviour import rollout
+
     from rlpd_cli.envs.dmc import RecordingDMCEnv
     from rlpd_cli.envs.wrappers import quiet
 
@@ -190,7 +94,7 @@ def write_pixels(spec: PixelDataset, progress: Callable[[int, int], None] | None
     if record.get("env_id") != env_id:
         raise DatasetError(f"{spec.policy_dir}: the {spec.env!r} policies were trained on {record.get('env_id')!r}, "
                            f"not {env_id!r}")
-    folder = Path(folder) if folder is not None else spec.target()
+    folder = Path(folder) if folder is not None else spec.target(datasets_root())
     tmp = folder.with_name(folder.name + ".part")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
@@ -219,8 +123,6 @@ def write_pixels(spec: PixelDataset, progress: Callable[[int, int], None] | None
 
 def pixel_summary(ref: str) -> str:
     """'N episodes, M transitions, mean return R (score R/10), X MB' of a local V-D4RL-format folder."""
-    from rlpd_cli.data.store import resolve
-    from rlpd_cli.data.vd4rl import episode_files
 
     path = resolve(ref)
     files = episode_files(path) if path is not None else []

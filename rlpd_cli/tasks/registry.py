@@ -25,13 +25,13 @@ Locomotion: envs HalfCheetah/Hopper/Walker2d-v5 (same observation layout as the 
   D4RL: `random` maps to Minari `simple` (a weak policy, not uniform-random actions), `medium-expert` to
   Minari medium + expert concatenated; `medium-replay` has no Minari counterpart and needs the D4RL file.
   Score = D4RL normalized return x 100.
-Generated locomotion (`<body>-<level>-gen`, body hopper / halfcheetah; rlpd_cli/data/behaviour.py): the D4RL
+Generated locomotion (`<body>-<level>-gen`, body hopper / halfcheetah; rlpd_cli/datagen/behaviour.py): the D4RL
   recipe redone here with our own SAC on the v5 bodies (random, medium, medium-replay, expert,
   medium-expert), rolled out on first use from the behaviour policies shipped in rlpd_cli/data/policies/.
   Score = 100 (R - random) / (expert - random) with the generated random and expert policies' returns (so
   it means what D4RL's normalized score means, against OUR expert, not D4RL's). `<body>-expert-narrow-gen`:
-  15 expert episodes only, the narrow-data regime of the paper's Fig. 7 (see behaviour.py).
-PointMaze (embedded, generated, never downloaded; rlpd_cli/data/generate.py): `PointMaze_*-v3` with
+  15 expert episodes only, the narrow-data regime of the paper's Fig. 7 (see datagen/behaviour.py).
+PointMaze (embedded, generated, never downloaded; rlpd_cli/datagen/mazes.py): `PointMaze_*-v3` with
   continuing_task=False (terminates at the goal), fixed far-apart evaluation start/goal, horizons 300 / 600 /
   800 (gymnasium-robotics' own). Score = % of evaluation episodes reaching the goal. Training reward r - 1.
   pointmaze-{umaze,medium,large}: broad data (random start/goal cells); pointmaze-{umaze,medium}-expert:
@@ -43,7 +43,7 @@ V-D4RL (paper Sec. 5 "Does RLPD transfer to pixels?", Lu et al. 2022): vd4rl-{wa
   imported with `rlpd data import DIR` (rlpd_cli/data/vd4rl.py). Score = return / 10 (the paper's footnote:
   DMC returns are at most 1000). Preset dmc_pixels (Table 2 + the reference pixel config).
 Generated pixels (`dmc-<task>-<level>-gen`, task cartpole-swingup, levels random / medium / expert;
-  rlpd_cli/data/pixel_behaviour.py): V-D4RL's recipe redone here, a state SAC behaviour policy of our own on
+  rlpd_cli/datagen/pixels.py): V-D4RL's recipe redone here, a state SAC behaviour policy of our own on
   the task's proprio observations, rolled out with every step rendered as the pixel env renders it; V-D4RL's
   npz layout under `<datasets root>/rlpd-vd4rl/main/...`, generated on first use (no download, no
   $VD4RL_DIR). Env, preset and score as for V-D4RL (return / 10).
@@ -56,14 +56,39 @@ Custom: any gymnasium env id + a Minari id / Minari dir / D4RL-style HDF5; score
 from __future__ import annotations
 
 import difflib
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
+from rlpd_cli.data.catalogue import (
+    BODIES,
+    POINTMAZE_ENV_IDS,
+    POINTMAZE_HORIZONS,
+    eval_env_kwargs,
+    generated_datasets,
+    pixel_datasets,
+    policy_dir,
+    read_record,
+)
 from rlpd_cli.envs.mazes import ANTMAZE_EVAL_MAPS
 from rlpd_cli.errors import TaskError
+from rlpd_cli.tasks.task import Task
 
-if TYPE_CHECKING:
-    from rlpd_cli.envs.task import Task
-    from rlpd_cli.specs import TaskEntry
+
+class TaskEntry(Protocol):
+    """What the registry reads of a suite's task entry (`specs.TaskEntry` is one): the YAML layer sits above
+    the registry (it validates task names against it), so the registry names the fields, not the model."""
+
+    name: str
+    env: str | None
+    env_kwargs: dict[str, Any]
+    dataset: str | None
+    ref_min_score: float | None
+    ref_max_score: float | None
+    reward_scale: float
+    reward_bias: float
+    pixels: bool | None
+
+    @property
+    def is_custom(self) -> bool: ...
 
 ANTMAZE_TASKS = {  # task -> (maze, Minari dataset name)
     "antmaze-umaze": ("umaze", "umaze"),
@@ -97,14 +122,10 @@ POINTMAZE_TASKS = {  # task -> (maze, embedded dataset id)
     "pointmaze-umaze-expert": ("umaze", "rlpd/pointmaze-umaze-expert-v0"),
     "pointmaze-medium-expert": ("medium", "rlpd/pointmaze-medium-expert-v0"),
 }
-_POINTMAZE_ENV = {"umaze": "PointMaze_UMaze-v3", "medium": "PointMaze_Medium-v3", "large": "PointMaze_Large-v3"}
-_POINTMAZE_HORIZON = {"umaze": 300, "medium": 600, "large": 800}
 
 
 def _generated_tasks() -> dict[str, tuple[str, str]]:
     """task -> (body, generated dataset id): D4RL-style data made here from the shipped SAC policies."""
-    from rlpd_cli.data.behaviour import generated_datasets
-
     return {d.task: (d.body, d.dataset_id) for d in generated_datasets().values()}
 
 
@@ -119,9 +140,7 @@ def _vd4rl_names() -> list[str]:
 
 
 def _pixel_generated_tasks() -> dict[str, tuple[str, str]]:
-    """task -> (dm_control task, dataset id): V-D4RL-format data made here (pixel_behaviour.py)."""
-    from rlpd_cli.data.pixel_behaviour import pixel_datasets
-
+    """task -> (dm_control task, dataset id): V-D4RL-format data made here (catalogue.PixelDataset)."""
     return {d.task: (d.env, d.dataset_id) for d in pixel_datasets().values()}
 
 
@@ -143,8 +162,6 @@ def task_names() -> list[str]:
 
 
 def _registered(name: str) -> Task:
-    from rlpd_cli.envs.task import Task
-
     if name in ANTMAZE_TASKS:
         maze, ds = ANTMAZE_TASKS[name]
         return Task(
@@ -165,8 +182,6 @@ def _registered(name: str) -> Task:
             notes="human + cloned (BC rollouts) demos; reward success - 1")
     generated = _generated_tasks()
     if name in generated:
-        from rlpd_cli.data.behaviour import BODIES, policy_dir, read_record
-
         body, dataset_id = generated[name]
         record = read_record(policy_dir(), body)
         narrow = name.endswith("-expert-narrow-gen")
@@ -187,14 +202,12 @@ def _registered(name: str) -> Task:
             dataset_options=tuple(options), score="return", ref_min_score=lo, ref_max_score=hi,
             notes="D4RL file preferred; Minari fallback is not identical (see registry docstring)")
     if name in POINTMAZE_TASKS:
-        from rlpd_cli.data.generate import eval_env_kwargs
-
         maze, dataset_id = POINTMAZE_TASKS[name]
         kwargs = eval_env_kwargs(maze)
         kwargs.pop("max_episode_steps")
         return Task(
-            name=name, domain="pointmaze", preset=None, env_id=_POINTMAZE_ENV[maze],
-            horizon=_POINTMAZE_HORIZON[maze], env_kwargs=kwargs, dataset_options=((dataset_id,),),
+            name=name, domain="pointmaze", preset=None, env_id=POINTMAZE_ENV_IDS[maze],
+            horizon=POINTMAZE_HORIZONS[maze], env_kwargs=kwargs, dataset_options=((dataset_id,),),
             score="success", ref_min_score=0.0, ref_max_score=1.0, reward_bias=-1.0, embedded=True,
             notes="embedded: generated on first use")
     if name in _vd4rl_names():
@@ -220,7 +233,6 @@ def _registered(name: str) -> Task:
 def _custom(entry: TaskEntry) -> Task:
     import gymnasium as gym
 
-    from rlpd_cli.envs.task import Task
     from rlpd_cli.envs.wrappers import register_envs
 
     kwargs: dict[str, Any] = dict(entry.env_kwargs)

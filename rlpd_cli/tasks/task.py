@@ -81,27 +81,11 @@ class Task:
     def dataset_available(self) -> bool:
         return bool(self.dataset_options) and self._local_option() is not None
 
-    def _missing(self) -> DatasetError:
+    def missing_error(self) -> DatasetError:
+        """The error for offline data that is not on this machine: where rlpd looked and how to get it."""
         from rlpd_cli.data.store import missing_error
 
         return missing_error(self.dataset_options[0], f"task {self.name}", self.dataset_options)
-
-    def ensure_dataset(self, progress: Callable[[int, int], None] | None = None, download: bool = False) -> None:
-        """Make the dataset local: generate embedded ones; with `download`, fetch Minari ids; else raise."""
-        if not self.dataset_options or self._local_option() is not None:
-            return
-        from rlpd_cli.data.store import download_dataset, generate_dataset, resolve
-
-        refs = self.dataset_options[0]
-        if self.embedded:
-            for ref in refs:
-                generate_dataset(ref, progress=progress)
-            return
-        if not download:
-            raise self._missing()
-        for ref in refs:
-            if resolve(ref) is None:
-                download_dataset(ref)
 
     def train_reward(self, rewards: np.ndarray) -> np.ndarray:
         """r' = reward_scale * r + reward_bias (AntMaze, PointMaze, binary Adroit: r - 1)."""
@@ -117,7 +101,7 @@ class Task:
                                hint="give `dataset:` for this task, or set agent.offline_ratio: 0")
         refs = self._local_option()
         if refs is None:
-            raise self._missing()
+            raise self.missing_error()
         label = f"task {self.name} ({' + '.join(refs)})"
         raw = load_raw(refs, label)
         if self.pixels:

@@ -1,0 +1,9 @@
+"""The task registry: task name → env, dataset, reward transform, horizon, score, preset (`registry.py`), and
+the `Task` a run trains on (`task.py`). See registry.py for every task's choices.
+
+Import-light: `from rlpd_cli.tasks import get_task` imports no gymnasium/mujoco until a task is built.
+"""
+
+from rlpd_cli.tasks.registry import get_task, list_tasks, task_names
+
+__all__ = ["get_task", "list_tasks", "task_names"]
