@@ -4,7 +4,7 @@
         run.json      the resolved RunSpec (written before the run starts)
         status.json   state, step, timings, error tail, host (rewritten atomically)
         eval.csv      EVAL_COLUMNS, one row per evaluation, appended and flushed
-        train.csv     TRAIN_COLUMNS, one row per log interval, appended and flushed
+        train.csv     train_columns(the learner's TRAIN_METRICS), one row per log interval, appended and flushed
         checkpoint/   latest agent, optimizer, buffer and RNG state (for resume)
         worker.log    the worker's stdout/stderr
 
@@ -23,7 +23,7 @@ import math
 import os
 import socket
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any, Literal
@@ -44,13 +44,26 @@ FINISHED: tuple[str, ...] = ("done",)
 
 EVAL_COLUMNS = ["step", "episode_return", "normalized_score", "success_rate", "episode_length",
                 "wall_time_s", "env_steps_per_s"]
+# train.csv: the loop's own columns (train.py) and the metrics its learner declares (TRAIN_METRICS in each
+# rlpd_cli/agents learner; this module does not import them, the report must not load JAX).
+TRAIN_LOOP_COLUMNS = ["step", "steps_per_s", "wall_time_s", "peak_rss_mb", "online_episodes", "online_return",
+                      "online_success"]
+# The header every train.csv has had, for every algo alike, and its order: the loop's columns and the metrics
+# of the learners there were when it was fixed (sac.py, iql.py, bc.py), a learner leaving the others' empty.
+# Frozen, so that old and new run dirs read the same: a learner's metric not in it gets a column after it.
 TRAIN_COLUMNS = ["step", "critic_loss", "actor_loss", "temperature", "q_mean", "q_max", "entropy",
                  "steps_per_s", "wall_time_s", "peak_rss_mb",
                  # added with issue 10 (a run started before keeps its header: CsvLog appends in the file's columns)
                  "q_mean_online", "q_max_online", "q_mean_offline", "q_max_offline", "target_q_mean",
                  "action_saturation", "online_episodes", "online_return", "online_success",
-                 # IQL + fine-tuning's own (agents/iql.py; empty for the SAC family and BC)
+                 # IQL + fine-tuning's (agents/iql.py)
                  "value_loss", "v_mean", "advantage_mean", "awr_weight_mean", "awr_clipped_frac"]
+
+
+def train_columns(metrics: Sequence[str] = ()) -> list[str]:
+    """train.csv's header for a learner whose train.csv metrics are `metrics` (its TRAIN_METRICS): TRAIN_COLUMNS,
+    then those of `metrics` it does not hold, in their order. sac, iql and bc get TRAIN_COLUMNS exactly."""
+    return TRAIN_COLUMNS + [m for m in metrics if m not in TRAIN_COLUMNS]
 
 
 def run_dir_for(out: Path, spec: RunSpec) -> Path:
@@ -105,8 +118,9 @@ class RunDir:
     def eval_log(self) -> CsvLog:
         return CsvLog(self.path / EVAL_CSV, EVAL_COLUMNS)
 
-    def train_log(self) -> CsvLog:
-        return CsvLog(self.path / TRAIN_CSV, TRAIN_COLUMNS)
+    def train_log(self, metrics: Sequence[str] = ()) -> CsvLog:
+        """train.csv, for a new file headed `train_columns(metrics)` (an existing file keeps its header)."""
+        return CsvLog(self.path / TRAIN_CSV, train_columns(metrics))
 
     def final_score(self) -> float | None:
         """normalized_score of the last evaluation row (the report's "final score"); None without one."""

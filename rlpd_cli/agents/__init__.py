@@ -1,8 +1,11 @@
-"""The learners behind one surface: `create_agent`, `update`, `sample_actions`, `eval_actions`, save/load.
+"""The learners behind one surface: `create_agent`, `update`, `sample_actions`, `eval_actions`, `train_metrics`,
+save/load.
 
 `config.py` is every hyperparameter with the paper's defaults and presets (plain pydantic); `learners.py` picks
 the learner module from `config.algo` (sac.py: the SAC family whose config makes it RLPD, SACfD, SAC or an
 ablation; iql.py: IQL + fine-tuning; bc.py: behaviour cloning), so train.py never branches on the learner.
+`kit.py` is the contract every learner module meets and the pieces they share (train state, batch checks,
+acting).
 
 The surface is loaded on first use (PEP 562): the YAML layer imports `rlpd_cli.agents.config` while a suite is
 validated, and importing the learners means importing JAX and flax (about 1 s of `rlpd --help`'s start).
@@ -14,7 +17,7 @@ import importlib
 from typing import Any
 
 __all__ = ["Agent", "CheckpointError", "create_agent", "eval_actions", "family", "load_agent", "sample_actions",
-           "save_agent", "update"]
+           "save_agent", "train_metrics", "update"]
 
 
 def __getattr__(name: str) -> Any:

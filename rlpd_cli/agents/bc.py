@@ -27,14 +27,16 @@ from typing import Any
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
-import numpy as np
 import optax
 from flax import struct
 
-from rlpd_cli.agents import encoders
+from rlpd_cli.agents import encoders, kit
 from rlpd_cli.agents.config import AgentConfig
+from rlpd_cli.agents.kit import Acting, Batch, ObsDim, Params, TrainState
 from rlpd_cli.agents.networks import DEFAULT_KERNEL_INIT, GaussianPolicy, gaussian_log_prob, sample_gaussian_in_box
-from rlpd_cli.agents.sac import Batch, Params, TrainState, _as_batch, obs_shape
+
+# the metrics of `update` that train.csv keeps (action_mse and log_std_mean reach the trackers only)
+TRAIN_METRICS = ("actor_loss",)
 
 
 class BCAgent(struct.PyTreeNode):
@@ -93,20 +95,16 @@ def networks(config: AgentConfig, act_dim: int) -> Nets:
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))
-def _init(config: AgentConfig, obs_dim: int | tuple[int, ...], act_dim: int, key: jax.Array) -> dict[str, Any]:
+def _init(config: AgentConfig, obs_dim: ObsDim, act_dim: int, key: jax.Array) -> dict[str, Any]:
     nets = networks(config, act_dim)
     key, k_actor = jax.random.split(key)
-    actor = nets.actor.init(k_actor, jnp.zeros((1, *obs_shape(obs_dim)), jnp.float32))["params"]
-    return dict(actor=TrainState(actor, nets.actor_tx.init(actor)), rng=key, step=jnp.zeros((), jnp.int32))
+    obs, _ = kit.example_inputs(obs_dim, act_dim)
+    return dict(actor=kit.fresh_state(nets.actor, nets.actor_tx, k_actor, obs), rng=key, step=jnp.zeros((), jnp.int32))
 
 
-def create_agent(config: AgentConfig, obs_dim: int | tuple[int, ...], act_dim: int, seed: int) -> BCAgent:
+def create_agent(config: AgentConfig, obs_dim: ObsDim, act_dim: int, seed: int) -> BCAgent:
     """obs_dim: features of a state observation, or the (H, W, C) shape of a pixel one (encoder: d4pg)."""
-    if not isinstance(obs_dim, int | np.integer):
-        obs_dim = obs_shape(obs_dim)
-        obs_dim = obs_dim[0] if len(obs_dim) == 1 else obs_dim
-    if (config.encoder == "none") != isinstance(obs_dim, int | np.integer):
-        raise ValueError(f"encoder {config.encoder!r} cannot take observations of shape {obs_shape(obs_dim)}")
+    obs_dim = kit.agent_obs_dim(config, obs_dim)
     state = _init(config, obs_dim, act_dim, jax.random.PRNGKey(seed))
     return BCAgent(**state, config=config, obs_dim=obs_dim, act_dim=act_dim)
 
@@ -128,16 +126,10 @@ def bc_step(nets: Nets, actor: TrainState, batch: Batch) -> tuple[TrainState, di
 def update(agent: BCAgent, batch: Batch) -> tuple[BCAgent, dict[str, jax.Array]]:
     """U maximum-likelihood steps (lax.scan over the leading axis of `batch`, shaped [utd, batch_size, ...])."""
     nets = networks(agent.config, agent.act_dim)
-    pixels = agent.config.encoder != "none"
     # pixels: uint8 observations stay uint8 (the encoder scales them)
-    batch = {"observations": jnp.asarray(batch["observations"], None if pixels else jnp.float32),
-             "actions": jnp.asarray(batch["actions"], jnp.float32)}
-    u, b = agent.config.utd, agent.config.batch_size
-    for key, dims in (("observations", obs_shape(agent.obs_dim)), ("actions", (agent.act_dim,))):
-        if batch[key].shape != (u, b, *dims):
-            raise ValueError(f"update: batch[{key!r}] has shape {batch[key].shape}, expected {(u, b, *dims)}")
+    batch = kit.prepare_batch(batch, agent, keys=("observations", "actions"))
     rng = agent.rng
-    if pixels:
+    if agent.config.encoder != "none":
         rng, shift_key = jax.random.split(rng)
         batch["observations"] = encoders.random_shift(shift_key, batch["observations"])
 
@@ -145,37 +137,14 @@ def update(agent: BCAgent, batch: Batch) -> tuple[BCAgent, dict[str, jax.Array]]
         return bc_step(nets, actor, minibatch)
 
     actor, infos = jax.lax.scan(body, agent.actor, batch)
-    metrics = {k: v.mean().astype(jnp.float32) for k, v in infos.items()}
-    return agent.replace(actor=actor, rng=rng, step=agent.step + 1), metrics
+    return agent.replace(actor=actor, rng=rng, step=agent.step + 1), kit.float32_metrics(kit.scan_metrics(infos))
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
-def _sample(config: AgentConfig, act_dim: int, actor_params: Params, rng: jax.Array,
-            observations: jax.Array) -> tuple[jax.Array, jax.Array]:
-    rng, key = jax.random.split(rng)
-    mean, log_std = networks(config, act_dim).actor.apply({"params": actor_params}, observations)
-    return rng, sample_gaussian_in_box(key, mean, log_std)
+# Acting: a ~ N(tanh(μ(s)), σ²) clipped to [-1, 1] to explore; the mean tanh(μ(s)) to evaluate (as IQL's policy)
+acting = Acting(lambda config, act_dim: networks(config, act_dim).actor, draw=sample_gaussian_in_box,
+                mode=lambda mean: mean)  # the policy's mean is already tanh(μ)
+sample_actions, eval_actions = acting.sample_actions, acting.eval_actions
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
-def _mode(config: AgentConfig, act_dim: int, actor_params: Params, observations: jax.Array) -> jax.Array:
-    mean, _ = networks(config, act_dim).actor.apply({"params": actor_params}, observations)
-    return mean  # already tanh(μ)
-
-
-def sample_actions(agent: BCAgent, observations: np.ndarray) -> tuple[BCAgent, np.ndarray]:
-    obs, single = _as_batch(observations, agent.obs_dim)
-    rng, actions = _sample(agent.config, agent.act_dim, agent.actor.params, agent.rng, obs)
-    actions = np.asarray(actions)
-    return agent.replace(rng=rng), (actions[0] if single else actions)
-
-
-def eval_actions(agent: BCAgent, observations: np.ndarray) -> np.ndarray:
-    """The deterministic action tanh(μ(s))."""
-    obs, single = _as_batch(observations, agent.obs_dim)
-    actions = np.asarray(_mode(agent.config, agent.act_dim, agent.actor.params, obs))
-    return actions[0] if single else actions
-
-
-__all__ = ["BCAgent", "BCPolicy", "PixelEncoder", "bc_step", "create_agent", "encoder_for", "eval_actions", "networks",
-           "sample_actions", "update"]
+__all__ = ["TRAIN_METRICS", "BCAgent", "BCPolicy", "PixelEncoder", "acting", "bc_step", "create_agent", "encoder_for",
+           "eval_actions", "networks", "sample_actions", "update"]

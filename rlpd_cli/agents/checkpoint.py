@@ -1,4 +1,5 @@
-"""Save and restore the complete learner state (params, optimiser states, targets, key, counters)."""
+"""Save and restore the complete learner state (params, optimiser states, targets, key, counters) of any
+learner: the agent pytree itself (kit.AgentState), with its config and dims to check a restore against."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import jax
 import jax.numpy as jnp
 from flax import serialization
 
-from rlpd_cli.agents.sac import Agent
+from rlpd_cli.agents.kit import AgentState
 from rlpd_cli.errors import RlpdError
 
 FORMAT_VERSION = 1
@@ -24,11 +25,11 @@ def _plain(value):
     return [_plain(v) for v in value] if isinstance(value, list | tuple) else value
 
 
-def _dims(agent: Agent) -> list:
+def _dims(agent: AgentState) -> list:
     return _plain([agent.obs_dim, agent.act_dim])
 
 
-def save_agent(agent: Agent, path: Path) -> None:
+def save_agent(agent: AgentState, path: Path) -> None:
     """Write `agent` to `path` as msgpack, atomically (a crash leaves the previous file intact)."""
     path = Path(path)
     payload = {
@@ -43,7 +44,7 @@ def save_agent(agent: Agent, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def load_agent(template: Agent, path: Path) -> Agent:
+def load_agent(template: AgentState, path: Path) -> AgentState:
     """Restore an agent saved by `save_agent` into `template` (create_agent with the same config and dims)."""
     path = Path(path)
     try:

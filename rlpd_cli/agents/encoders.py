@@ -132,28 +132,20 @@ class LatentHead(nn.Module):
         return jnp.tanh(nn.LayerNorm()(dense(features)))
 
 
-class PixelCriticEnsemble(nn.Module):
-    """E critic heads over one shared trunk + latent head (the trunk runs once per observation)."""
-
-    num: int
-    hidden_dims: Sequence[int]
-    layer_norm: bool = False
-    dropout_rate: float = 0.0
-    kernel_init: str = DEFAULT_KERNEL_INIT
+class PixelCriticEnsemble(CriticEnsemble):
+    """E critic heads over one shared trunk + latent head (the trunk runs once per observation); the
+    CriticEnsemble's fields and call, its params under "critic"."""
 
     @nn.compact
     def __call__(self, observations: jax.Array, actions: jax.Array, training: bool = False) -> jax.Array:
         z = LatentHead(kernel_init=self.kernel_init, name="head")(D4PGTrunk(name="trunk")(observations))
-        return CriticEnsemble(self.num, self.hidden_dims, self.layer_norm, self.dropout_rate, self.kernel_init,
+        return CriticEnsemble(self.hidden_dims, self.layer_norm, self.dropout_rate, self.kernel_init, num=self.num,
                               name="critic")(z, actions, training)
 
 
-class PixelTanhNormalPolicy(nn.Module):
-    """The tanh-Gaussian policy on stop-gradient trunk features with its own latent head."""
-
-    act_dim: int
-    hidden_dims: Sequence[int]
-    kernel_init: str = DEFAULT_KERNEL_INIT
+class PixelTanhNormalPolicy(TanhNormalPolicy):
+    """The tanh-Gaussian policy on stop-gradient trunk features with its own latent head; the
+    TanhNormalPolicy's fields and call, its params under "policy"."""
 
     @nn.compact
     def __call__(self, observations: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -169,11 +161,11 @@ def build(encoder: str, act_dim: int, num: int, num_min_qs: int, hidden: Sequenc
     critic_kwargs: hidden_dims, layer_norm, dropout_rate, kernel_init; the actor takes the same kernel_init."""
     kernel_init = critic_kwargs.get("kernel_init", DEFAULT_KERNEL_INIT)
     if encoder == "none":
-        return (TanhNormalPolicy(act_dim, hidden, kernel_init), CriticEnsemble(num, **critic_kwargs),
-                CriticEnsemble(num_min_qs, **critic_kwargs))
+        return (TanhNormalPolicy(act_dim, hidden, kernel_init), CriticEnsemble(num=num, **critic_kwargs),
+                CriticEnsemble(num=num_min_qs, **critic_kwargs))
     if encoder == "d4pg":
-        return (PixelTanhNormalPolicy(act_dim, hidden, kernel_init), PixelCriticEnsemble(num, **critic_kwargs),
-                PixelCriticEnsemble(num_min_qs, **critic_kwargs))
+        return (PixelTanhNormalPolicy(act_dim, hidden, kernel_init), PixelCriticEnsemble(num=num, **critic_kwargs),
+                PixelCriticEnsemble(num=num_min_qs, **critic_kwargs))
     raise ValueError(f"unknown encoder {encoder!r}")
 
 

@@ -1,6 +1,6 @@
 """IQL + fine-tuning (Kostrikov, Nair, Levine, ICLR 2022, "Offline RL with Implicit Q-Learning"): the paper's
-"prior SoTA" on AntMaze and Adroit. The same surface as sac.py (`create_agent`, `update`, `sample_actions`,
-`eval_actions`); train.py runs it for budget.pretrain_steps gradient steps on the offline data, then online
+"prior SoTA" on AntMaze and Adroit. A learner of the kit's contract (kit.Learner: `create_agent`, `update`,
+`sample_actions`, `eval_actions`, `TRAIN_METRICS`); train.py runs it for budget.pretrain_steps gradient steps on the offline data, then online
 with the offline data kept in the replay buffer (the official train_finetune.py recipe).
 
 One `update` = U minibatches in a `lax.scan` (U = utd, 1 in IQL), each doing, in the official order:
@@ -22,13 +22,17 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import optax
 from flax import struct
 
+from rlpd_cli.agents import kit
 from rlpd_cli.agents.config import AgentConfig
+from rlpd_cli.agents.kit import Acting, Batch, Params, TrainState
 from rlpd_cli.agents.networks import CriticEnsemble, GaussianPolicy, ValueNet, gaussian_log_prob, sample_gaussian_in_box
-from rlpd_cli.agents.sac import BATCH_KEYS, Batch, Params, TrainState, _as_batch, _check_batch
+
+# the metrics of `update` (all of them go to train.csv)
+TRAIN_METRICS = ("critic_loss", "actor_loss", "q_mean", "q_max", "target_q_mean", "value_loss", "v_mean",
+                 "advantage_mean", "awr_weight_mean", "awr_clipped_frac")
 
 
 class IQLAgent(struct.PyTreeNode):
@@ -63,7 +67,8 @@ def networks(config: AgentConfig, act_dim: int) -> Nets:
         actor_lr = optax.cosine_decay_schedule(config.actor_lr, config.actor_lr_cosine_steps)
     return Nets(
         actor=GaussianPolicy(act_dim, hidden, config.actor_dropout, config.kernel_init),
-        critic=CriticEnsemble(config.ensemble_size, hidden, config.critic_layer_norm, kernel_init=config.kernel_init),
+        critic=CriticEnsemble(hidden, config.critic_layer_norm, kernel_init=config.kernel_init,
+                              num=config.ensemble_size),
         value=ValueNet(hidden, config.critic_layer_norm, config.kernel_init),
         actor_tx=optax.adam(actor_lr),
         critic_tx=optax.adam(config.critic_lr),
@@ -75,19 +80,10 @@ def networks(config: AgentConfig, act_dim: int) -> Nets:
 def _init(config: AgentConfig, obs_dim: int, act_dim: int, key: jax.Array) -> dict[str, Any]:
     nets = networks(config, act_dim)
     key, k_actor, k_critic, k_value = jax.random.split(key, 4)
-    obs = jnp.zeros((1, obs_dim), jnp.float32)
-    act = jnp.zeros((1, act_dim), jnp.float32)
-    actor = nets.actor.init(k_actor, obs)["params"]
-    critic = nets.critic.init(k_critic, obs, act)["params"]
-    value = nets.value.init(k_value, obs)["params"]
-    return dict(
-        actor=TrainState(actor, nets.actor_tx.init(actor)),
-        critic=TrainState(critic, nets.critic_tx.init(critic)),
-        target_critic=TrainState(jax.tree.map(jnp.copy, critic), ()),
-        value=TrainState(value, nets.value_tx.init(value)),
-        rng=key,
-        step=jnp.zeros((), jnp.int32),
-    )
+    obs, _ = kit.example_inputs(obs_dim, act_dim)
+    return dict(**kit.actor_critic_states(nets, k_actor, k_critic, obs_dim, act_dim),
+                value=kit.fresh_state(nets.value, nets.value_tx, k_value, obs),
+                rng=key, step=jnp.zeros((), jnp.int32))
 
 
 def create_agent(config: AgentConfig, obs_dim: int, act_dim: int, seed: int) -> IQLAgent:
@@ -161,8 +157,7 @@ def update(agent: IQLAgent, batch: Batch) -> tuple[IQLAgent, dict[str, jax.Array
     """U IQL gradient steps (lax.scan over the leading axis of `batch`, shaped [utd, batch_size, ...])."""
     config = agent.config
     nets = networks(config, agent.act_dim)
-    batch = {k: jnp.asarray(batch[k], jnp.float32) for k in BATCH_KEYS}
-    _check_batch(batch, config, agent.obs_dim, agent.act_dim)
+    batch = kit.prepare_batch(batch, agent)
     rng, step_key = jax.random.split(agent.rng)
     keys = jax.random.split(step_key, config.utd)
 
@@ -172,43 +167,19 @@ def update(agent: IQLAgent, batch: Batch) -> tuple[IQLAgent, dict[str, jax.Array
 
     parts = (agent.actor, agent.critic, agent.target_critic, agent.value)
     (actor, critic, target, value), infos = jax.lax.scan(body, parts, (batch, keys))
-    metrics = {k: (v.max() if k == "q_max" else v.mean()) for k, v in infos.items()}
     new_agent = agent.replace(actor=actor, critic=critic, target_critic=target, value=value, rng=rng,
                               step=agent.step + 1)
-    return new_agent, {k: v.astype(jnp.float32) for k, v in metrics.items()}
+    return new_agent, kit.float32_metrics(kit.scan_metrics(infos))
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Acting
+# Acting: a ~ N(tanh(μ(s)), σ²) clipped to [-1, 1] to explore; the mean tanh(μ(s)) to evaluate
 # ---------------------------------------------------------------------------------------------------------
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
-def _sample(config: AgentConfig, act_dim: int, actor_params: Params, rng: jax.Array,
-            observations: jax.Array) -> tuple[jax.Array, jax.Array]:
-    rng, key = jax.random.split(rng)
-    mean, log_std = networks(config, act_dim).actor.apply({"params": actor_params}, observations)
-    return rng, sample_gaussian_in_box(key, mean, log_std)
+acting = Acting(lambda config, act_dim: networks(config, act_dim).actor, draw=sample_gaussian_in_box,
+                mode=lambda mean: mean)
+sample_actions, eval_actions = acting.sample_actions, acting.eval_actions
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
-def _mode(config: AgentConfig, act_dim: int, actor_params: Params, observations: jax.Array) -> jax.Array:
-    mean, _ = networks(config, act_dim).actor.apply({"params": actor_params}, observations)
-    return mean
-
-
-def sample_actions(agent: IQLAgent, observations: np.ndarray) -> tuple[IQLAgent, np.ndarray]:
-    obs, single = _as_batch(observations, agent.obs_dim)
-    rng, actions = _sample(agent.config, agent.act_dim, agent.actor.params, agent.rng, obs)
-    actions = np.asarray(actions)
-    return agent.replace(rng=rng), (actions[0] if single else actions)
-
-
-def eval_actions(agent: IQLAgent, observations: np.ndarray) -> np.ndarray:
-    """The deterministic action: the policy mean tanh(μ(s))."""
-    obs, single = _as_batch(observations, agent.obs_dim)
-    actions = np.asarray(_mode(agent.config, agent.act_dim, agent.actor.params, obs))
-    return actions[0] if single else actions
-
-
-__all__ = ["IQLAgent", "awr_weights", "create_agent", "eval_actions", "expectile_loss", "iql_step", "networks",
-           "sample_actions", "update"]
+__all__ = ["TRAIN_METRICS", "IQLAgent", "acting", "awr_weights", "create_agent", "eval_actions", "expectile_loss",
+           "iql_step", "networks", "sample_actions", "update"]

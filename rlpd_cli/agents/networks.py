@@ -6,6 +6,7 @@ Layout follows the reference implementation (ikostrikov/rlpd): hidden blocks Den
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 
 import flax.linen as nn
@@ -66,17 +67,15 @@ class Critic(nn.Module):
         return nn.Dense(1, kernel_init=KERNEL_INITS[self.kernel_init])(x)[..., 0]
 
 
-class CriticEnsemble(nn.Module):
+class CriticEnsemble(Critic):
     """E critics with stacked params (leading axis E): one `nn.vmap` over `Critic`, outputs [E, ...].
 
-    The same module with `num=Z` evaluates a gathered subset of E target critics (Algorithm 1, line 15).
+    A Critic's fields and call, and `num` (keyword-only) members. The same module with `num=Z` evaluates a
+    gathered subset of E target critics (Algorithm 1, line 15).
     """
 
+    _: dataclasses.KW_ONLY
     num: int
-    hidden_dims: Sequence[int]
-    layer_norm: bool = False
-    dropout_rate: float = 0.0
-    kernel_init: str = DEFAULT_KERNEL_INIT
 
     @nn.compact
     def __call__(self, observations: jax.Array, actions: jax.Array, training: bool = False) -> jax.Array:

@@ -19,24 +19,17 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import optax
 from flax import struct
 
-from rlpd_cli.agents import encoders
+from rlpd_cli.agents import encoders, kit
 from rlpd_cli.agents.config import AgentConfig
+from rlpd_cli.agents.kit import Acting, Batch, ObsDim, Params, TrainState
 from rlpd_cli.agents.networks import CriticEnsemble, TanhNormalPolicy, Temperature, sample_tanh_normal
 
-Params = Any
-Batch = dict[str, jax.Array]
-BATCH_KEYS = ("observations", "actions", "rewards", "masks", "next_observations")
-
-
-class TrainState(struct.PyTreeNode):
-    """Parameters and their optimiser state (the optimiser itself is rebuilt from the config)."""
-
-    params: Params
-    opt_state: optax.OptState
+# the metrics of `update` that train.csv keeps (temperature_loss reaches the trackers only)
+TRAIN_METRICS = ("critic_loss", "actor_loss", "temperature", "q_mean", "q_max", "entropy", "q_mean_online",
+                 "q_max_online", "q_mean_offline", "q_max_offline", "target_q_mean", "action_saturation")
 
 
 class Agent(struct.PyTreeNode):
@@ -112,39 +105,17 @@ def networks(config: AgentConfig, act_dim: int) -> Nets:
 def _init(config: AgentConfig, obs_dim: int, act_dim: int, key: jax.Array) -> dict[str, Any]:
     nets = networks(config, act_dim)
     key, k_actor, k_critic, k_temp = jax.random.split(key, 4)
-    obs = jnp.zeros((1, *obs_shape(obs_dim)), jnp.float32)
-    act = jnp.zeros((1, act_dim), jnp.float32)
-    actor = nets.actor.init(k_actor, obs)["params"]
-    critic = nets.critic.init(k_critic, obs, act)["params"]
-    temp = nets.temperature.init(k_temp)["params"]
-    return dict(
-        actor=TrainState(actor, nets.actor_tx.init(actor)),
-        critic=TrainState(critic, nets.critic_tx.init(critic)),
-        # θ'_i = θ_i (a copy: the update donates its input, so no buffer may appear twice)
-        target_critic=TrainState(jax.tree.map(jnp.copy, critic), ()),
-        temperature=TrainState(temp, nets.temp_tx.init(temp)),
-        rng=key,
-        step=jnp.zeros((), jnp.int32),
-        critic_step=jnp.zeros((), jnp.int32),
-    )
+    return dict(**kit.actor_critic_states(nets, k_actor, k_critic, obs_dim, act_dim),  # θ'_i = θ_i
+                temperature=kit.fresh_state(nets.temperature, nets.temp_tx, k_temp),
+                rng=key, step=jnp.zeros((), jnp.int32), critic_step=jnp.zeros((), jnp.int32))
 
 
-def obs_shape(obs_dim: int | tuple[int, ...]) -> tuple[int, ...]:
-    return (int(obs_dim),) if isinstance(obs_dim, int | np.integer) else tuple(int(d) for d in obs_dim)
-
-
-def create_agent(config: AgentConfig, obs_dim: int | tuple[int, ...], act_dim: int, seed: int) -> Agent:
+def create_agent(config: AgentConfig, obs_dim: ObsDim, act_dim: int, seed: int) -> Agent:
     """A fresh agent; the same (config, dims, seed) always gives the same parameters.
 
     obs_dim: features of a state observation, or the (H, W, C) shape of a pixel one (encoder: d4pg).
     """
-    if not isinstance(obs_dim, int | np.integer):
-        obs_dim = obs_shape(obs_dim)
-        if (config.encoder == "none") != (len(obs_dim) == 1):
-            raise ValueError(f"encoder {config.encoder!r} cannot take observations of shape {obs_dim}")
-        obs_dim = obs_dim[0] if len(obs_dim) == 1 else obs_dim
-    elif config.encoder != "none":
-        raise ValueError(f"encoder {config.encoder!r} needs image observations (H, W, C), got obs_dim {obs_dim}")
+    obs_dim = kit.agent_obs_dim(config, obs_dim)
     state = _init(config, obs_dim, act_dim, jax.random.PRNGKey(seed))
     return Agent(**state, config=config, obs_dim=obs_dim, act_dim=act_dim)
 
@@ -259,16 +230,6 @@ def update_keys(rng: jax.Array, utd: int) -> tuple[jax.Array, jax.Array, jax.Arr
     return rng, jax.random.split(critic_key, utd), actor_key
 
 
-def _check_batch(batch: Batch, config: AgentConfig, obs_dim: int | tuple[int, ...], act_dim: int) -> None:
-    u, b, obs = config.utd, config.batch_size, obs_shape(obs_dim)
-    expected = {"observations": (u, b, *obs), "actions": (u, b, act_dim), "rewards": (u, b), "masks": (u, b),
-                "next_observations": (u, b, *obs)}
-    for key, shape in expected.items():
-        if batch[key].shape != shape:
-            raise ValueError(f"update: batch[{key!r}] has shape {batch[key].shape}, expected {shape} "
-                             f"([utd, batch_size, ...] = [{u}, {b}, ...])")
-
-
 @functools.partial(jax.jit, donate_argnums=0)
 def update(agent: Agent, batch: Batch) -> tuple[Agent, dict[str, jax.Array]]:
     """One env step of training: U critic steps (lax.scan over the leading axis of `batch`), then actor + α.
@@ -280,13 +241,10 @@ def update(agent: Agent, batch: Batch) -> tuple[Agent, dict[str, jax.Array]]:
     """
     config = agent.config
     nets = networks(config, agent.act_dim)
-    # --- pixels: uint8 observations stay uint8 (the encoder scales them), shifted here ---
-    pixels = config.encoder != "none"
-    batch = {k: jnp.asarray(batch[k], batch[k].dtype if pixels and "observations" in k else jnp.float32)
-             for k in BATCH_KEYS}
-    _check_batch(batch, config, agent.obs_dim, agent.act_dim)  # shapes are static: this runs at trace time
+    batch = kit.prepare_batch(batch, agent)  # pixels: uint8 observations stay uint8 (the encoder scales them)
     rng, step_keys, actor_key = update_keys(agent.rng, config.utd)
-    if pixels:
+    # --- pixels: random shifts ---
+    if config.encoder != "none":
         rng, shift_key = jax.random.split(rng)
         batch = encoders.augment_batch(batch, shift_key)  # once, on all U minibatches (as the reference)
     # --- end pixels ---
@@ -304,63 +262,22 @@ def update(agent: Agent, batch: Batch) -> tuple[Agent, dict[str, jax.Array]]:
     actor = agent.actor.replace(params=encoders.share_trunk(agent.actor.params, critic.params))
     actor, temperature, actor_info = actor_step(nets, config, actor, agent.temperature, critic.params,
                                                 last, actor_key)
-    metrics = {
-        # over the U critic steps: the largest Q of any step, the mean of everything else
-        **{k: (v.max() if k.startswith("q_max") else v.mean()) for k, v in infos.items()},
-        **actor_info,
-    }
+    # over the U critic steps: the largest Q of any step, the mean of everything else
+    metrics = {**kit.scan_metrics(infos), **actor_info}
     new_agent = agent.replace(actor=actor, critic=critic, target_critic=target, temperature=temperature, rng=rng,
                               step=agent.step + 1, critic_step=agent.critic_step + config.utd)
-    return new_agent, {k: v.astype(jnp.float32) for k, v in metrics.items()}
+    return new_agent, kit.float32_metrics(metrics)
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Acting
+# Acting: ã = tanh(u), u ~ N(μ(s), σ(s)²) to explore; tanh(μ(s)) to evaluate
 # ---------------------------------------------------------------------------------------------------------
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
-def _sample(config: AgentConfig, act_dim: int, actor_params: Params, rng: jax.Array,
-            observations: jax.Array) -> tuple[jax.Array, jax.Array]:
-    rng, key = jax.random.split(rng)
-    mean, log_std = networks(config, act_dim).actor.apply({"params": actor_params}, observations)
-    actions, _ = sample_tanh_normal(key, mean, log_std)
-    return rng, actions
+acting = Acting(lambda config, act_dim: networks(config, act_dim).actor,
+                draw=lambda key, mean, log_std: sample_tanh_normal(key, mean, log_std)[0], mode=jnp.tanh)
+sample_actions, eval_actions = acting.sample_actions, acting.eval_actions
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
-def _mode(config: AgentConfig, act_dim: int, actor_params: Params, observations: jax.Array) -> jax.Array:
-    mean, _ = networks(config, act_dim).actor.apply({"params": actor_params}, observations)
-    return jnp.tanh(mean)
-
-
-def _as_batch(observations: np.ndarray | jax.Array, obs_dim: int | tuple[int, ...]) -> tuple[np.ndarray | jax.Array, bool]:
-    """float32 [N, ...] observations and whether one was given. Host arrays stay numpy: the jitted call moves
-    them to the device itself, ≈ 6× cheaper than jnp.asarray plus a jax-side [None] (210 vs 34 µs per action on
-    the quickstart actor, benchmarks/README.md; an evaluation takes 6,000 of them)."""
-    xp = jnp if isinstance(observations, jax.Array) else np
-    obs = xp.asarray(observations, xp.float32)
-    return (obs[None], True) if obs.ndim == len(obs_shape(obs_dim)) else (obs, False)
-
-
-def sample_actions(agent: Agent, observations: np.ndarray) -> tuple[Agent, np.ndarray]:
-    """ã ~ π(·|s) for [obs] or [N, obs] (pixels: [H, W, C] or [N, H, W, C]); returns the agent with its key advanced."""
-    obs, single = _as_batch(observations, agent.obs_dim)
-    rng, actions = _sample(agent.config, agent.act_dim, agent.actor.params, agent.rng, obs)
-    actions = np.asarray(actions)
-    return agent.replace(rng=rng), (actions[0] if single else actions)
-
-
-def eval_actions(agent: Agent, observations: np.ndarray) -> np.ndarray:
-    """The deterministic action tanh(μ(s)) for [obs] or [N, obs]."""
-    obs, single = _as_batch(observations, agent.obs_dim)
-    actions = np.asarray(_mode(agent.config, agent.act_dim, agent.actor.params, obs))
-    return actions[0] if single else actions
-
-
-def param_count(params: Params) -> int:
-    return int(sum(np.prod(p.shape) for p in jax.tree.leaves(params)))
-
-
-__all__ = ["Agent", "TrainState", "create_agent", "update", "sample_actions", "eval_actions", "td_target",
-           "sample_critic_subset", "critic_step", "actor_step", "update_keys", "networks", "weight_decay_mask",
-           "param_count"]
+__all__ = ["TRAIN_METRICS", "Agent", "Nets", "acting", "actor_step", "create_agent", "critic_step",
+           "eval_actions", "networks", "sample_actions", "sample_critic_subset", "td_target", "update",
+           "update_keys", "weight_decay_mask"]
