@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from rlpd_cli import agents
+from rlpd_cli.data.buffer import RingBuffer
 from rlpd_cli.errors import Diverged, RlpdError
 
 PREVIOUS_SUFFIX = ".prev"
@@ -60,7 +61,7 @@ class Checkpoint:
     def exists(self) -> bool:
         return any((p / "loop.json").exists() for p in (self.path, self.previous))
 
-    def save(self, agent: Any, buffer: Any, rng: np.random.Generator, state: LoopState) -> None:
+    def save(self, agent: Any, buffer: RingBuffer, rng: np.random.Generator, state: LoopState) -> None:
         tmp = self.path.with_name(self.path.name + ".tmp")
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir(parents=True)
@@ -78,7 +79,8 @@ class Checkpoint:
             shutil.rmtree(self.path, ignore_errors=True)
         os.replace(tmp, self.path)
 
-    def load(self, agent: Any, buffer: Any, path: Path | None = None) -> tuple[Any, Any, np.random.Generator, Any]:
+    def load(self, agent: Any, buffer: RingBuffer, path: Path | None = None
+             ) -> tuple[Any, RingBuffer, np.random.Generator, LoopState]:
         """Load one checkpoint directory (the newest by default). Raises whatever reading it raises."""
         where = Path(path) if path is not None else self.path
         meta = json.loads((where / "loop.json").read_text())
@@ -91,8 +93,8 @@ class Checkpoint:
                           pretrain_step=int(meta.get("pretrain_step", 0)))
         return agent, buffer, rng, state
 
-    def load_latest(self, agent: Any, buffer: Any, warn: Callable[[str], None] = print
-                    ) -> tuple[Any, Any, np.random.Generator, Any] | None:
+    def load_latest(self, agent: Any, buffer: RingBuffer, warn: Callable[[str], None] = print
+                    ) -> tuple[Any, RingBuffer, np.random.Generator, LoopState] | None:
         """The newest loadable checkpoint, falling back to the previous one; None when there is none.
 
         `warn` is told when the newest one is unreadable and the previous one is used instead.

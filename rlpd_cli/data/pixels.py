@@ -8,8 +8,8 @@ with the first frame the same way), so no stack ever mixes two episodes.
 
 - `PixelOfflineData`: OfflineData whose observation rows are frames (T_e + 1 per episode, memory-mapped
   uint8 from the cache); transition t's obs frame is row `obs_rows(t)` as for state data.
-- `PixelReplayBuffer`: the online ring buffer. `insert(obs, action, reward, mask, next_obs)` keeps the
-  ReplayBuffer interface: when `obs` is the previous `next_obs` it writes only next_obs's newest frame,
+- `PixelReplayBuffer`: the online ring buffer, a `buffer.RingBuffer` like the state one (the same
+  bookkeeping and surface). `insert(obs, action, reward, mask, next_obs)`: when `obs` is the previous `next_obs` it writes only next_obs's newest frame,
   else (a reset) it writes obs's frames too. The frame ring holds `capacity + capacity // horizon + 2·S`
   frames; a transition whose oldest frame has been overwritten is evicted, so every sampled one is whole.
 Both return the same batch dict as the state classes, with uint8 observations, so MixedSampler serves both.
@@ -22,9 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rlpd_cli.data.buffer import ReplayBuffer, RingBuffer
 from rlpd_cli.data.offline import OfflineData
-
-KEYS = ("observations", "actions", "rewards", "masks", "next_observations")
 
 
 def stack_frames(frames: np.ndarray) -> np.ndarray:
@@ -90,17 +89,16 @@ class PixelOfflineData(OfflineData):
         return {k: v.reshape(idx.shape + v.shape[1:]) for k, v in batch.items()}
 
 
-class PixelReplayBuffer:
+class PixelReplayBuffer(RingBuffer):
     """FIFO of pixel transitions, each frame stored once (see the module docstring)."""
 
     def __init__(self, obs_shape: tuple[int, int, int], act_dim: int, capacity: int, horizon: int = 500,
                  channels: int = 3):
-        if capacity < 1:
-            raise ValueError("capacity must be >= 1")
+        super().__init__(capacity)
         h, w, sc = (int(d) for d in obs_shape)
         if sc % channels:
             raise ValueError(f"obs channels {sc} are not a multiple of {channels}")
-        self.obs_shape, self.act_dim, self.capacity = (h, w, sc), int(act_dim), int(capacity)
+        self.obs_shape, self.act_dim = (h, w, sc), int(act_dim)
         self.horizon, self.channels, self.frame_stack = int(horizon), int(channels), sc // channels
         self.num_frames = self.capacity + self.capacity // max(1, self.horizon) + 2 * self.frame_stack
         self.frames = np.zeros((self.num_frames, h, w, channels), np.uint8)
@@ -110,17 +108,8 @@ class PixelReplayBuffer:
         self.rewards = np.zeros(capacity, np.float32)
         self.masks = np.zeros(capacity, np.float32)
         self._frames_written = 0
-        self._head = 0  # next transition slot
-        self._size = 0
         self._last_next: np.ndarray | None = None  # the last next_obs inserted, and its frame ids
         self._last_ids: np.ndarray | None = None
-
-    @property
-    def size(self) -> int:
-        return self._size
-
-    def __len__(self) -> int:
-        return self._size
 
     @property
     def obs_dim(self) -> int:
@@ -157,8 +146,7 @@ class PixelReplayBuffer:
         self.actions[i] = action
         self.rewards[i] = reward
         self.masks[i] = mask
-        self._head = (i + 1) % self.capacity
-        self._size = min(self._size + 1, self.capacity)
+        self._advance(1)
         self._last_next, self._last_ids = next_obs, window[1:]
         self._evict()
 
@@ -224,15 +212,14 @@ class PixelReplayBuffer:
         return buf
 
 
-def replay_buffer_for(task, act_dim: int, capacity: int, offline: OfflineData | None = None):
+def replay_buffer_for(task, act_dim: int, capacity: int, offline: OfflineData | None = None
+                      ) -> tuple[RingBuffer, int | tuple[int, ...]]:
     """The online replay buffer for `task`: a ReplayBuffer of float vectors for state tasks, a
     PixelReplayBuffer (frames once) for pixel tasks. `offline` is the data that `extend` will copy in
     (buffer: initialize): its episodes may be shorter than the task's horizon, and each episode costs one
     frame more than its transitions, so the frame ring is sized for its shortest episode.
     Returns (buffer, obs_dim for the agent: an int, or the (H, W, 3·S) shape of a pixel observation).
     """
-    from rlpd_cli.data.buffer import ReplayBuffer
-
     if not task.pixels:
         return ReplayBuffer(task.obs_dim, act_dim, capacity), task.obs_dim
     horizon = task.horizon
