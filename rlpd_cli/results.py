@@ -21,6 +21,7 @@ import fcntl
 import json
 import math
 import os
+import shutil
 import socket
 import time
 from collections.abc import Iterator, Sequence
@@ -276,8 +277,6 @@ def adopt_finished(source: RunDir, target: RunDir, spec: RunSpec) -> None:
     never appended to) and copied otherwise; status.json is the source's, plus `reused_from`. Checkpoints
     and the lock are not taken. Built beside `target` and renamed into place, replacing an unfinished run.
     """
-    import shutil
-
     def link_or_copy(src: str, dst: str) -> None:
         try:
             os.link(src, dst)

@@ -22,6 +22,7 @@ from rlpd_cli.agents.config import (
     resolve_agent,
 )
 from rlpd_cli.errors import SuiteError
+from rlpd_cli.tasks.registry import task_names, task_uses_pixels
 
 # Fields added after run ids were first published: left out of the run-id hash while at their default, so
 # every run planned before they existed keeps its id (and is not rerun). Add new AgentConfig / Budget /
@@ -286,8 +287,6 @@ def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[tuple[str
 
 def check_suite(suite: Suite, path: Path, root: yaml.Node | None) -> None:
     """Checks that need more than field types: task names exist, every variant resolves."""
-    from rlpd_cli.tasks.registry import task_names
-
     known = task_names()
     for i, entry in enumerate(suite.tasks):
         if entry.is_custom:
@@ -320,8 +319,6 @@ def check_suite(suite: Suite, path: Path, root: yaml.Node | None) -> None:
 
 def _check_encoder(agent: AgentConfig, suite: Suite, i: int, variant: str, path: Path, root: yaml.Node | None) -> None:
     """An encoder needs pixel observations and pixels need an encoder: either mismatch cannot train."""
-    from rlpd_cli.tasks.registry import task_uses_pixels
-
     entry = suite.tasks[i]
     pixels = task_uses_pixels(entry)
     if pixels == (agent.encoder != "none"):

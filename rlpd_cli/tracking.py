@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from rlpd_cli import video
 from rlpd_cli.results import RunDir
 from rlpd_cli.specs import RunSpec
 from rlpd_cli.video import quiet_fork_warning
@@ -148,8 +149,6 @@ class Sink:
         self._each(lambda t: t.log("eval", row, step))
         if not self.wants_video(step):
             return 0.0
-        from rlpd_cli import video
-
         started = time.perf_counter()
         try:
             info = video.record(self.task, policy, self.run_dir.path, step, seed=self.spec.seed)
@@ -177,9 +176,7 @@ class Sink:
 def open_sink(spec: RunSpec, run_dir: RunDir, task: Any) -> Sink:
     """Start the run's trackers (a failing one only warns). Call before MuJoCo is imported when videos are on."""
     if spec.budget.video_every:
-        from rlpd_cli.video import use_headless_gl
-
-        use_headless_gl()
+        video.use_headless_gl()
     trackers: list[Tracker] = []
     for name in spec.logging.trackers:
         try:

@@ -3,6 +3,9 @@
 Reads run.json, pins itself to its cores *before* JAX starts (on CPU, affinity is what bounds XLA's
 threads; docs/platform.md), calls `train.run`, and records the outcome in status.json. No exception escapes
 unrecorded; a SIGKILL cannot be recorded here, so the launcher records it.
+
+This module imports nothing of ours at its top, on purpose: the launchers import it for its exit codes,
+and in the worker process the CPU pinning and the XLA flags come before anything that loads numpy or JAX.
 """
 
 from __future__ import annotations

@@ -25,6 +25,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from rlpd_cli.envs.wrappers import quiet
 from rlpd_cli.errors import TaskError
 
 ACTION_REPEAT = 2
@@ -181,7 +182,5 @@ class RecordingDMCEnv(DMCEnv):
 
 def make_dmc_env(name: str, pixels: bool = False, **kwargs: Any) -> DMCEnv:
     """A DMCEnv with MuJoCo's compiler chatter kept out of the terminal (see wrappers.quiet)."""
-    from rlpd_cli.envs.wrappers import quiet
-
     with quiet():
         return DMCEnv(name, pixels=pixels, **kwargs)

@@ -15,14 +15,13 @@ from rlpd_cli.errors import RlpdError
 from rlpd_cli.launch.outcome import finalize, mark_interrupted
 from rlpd_cli.launch.progress import ProgressView
 from rlpd_cli.plan import PlannedRun
+from rlpd_cli.worker import main as worker_main
 
 POLL_S = 1.0
 
 
 def _run_job(run_dir: str) -> int:
-    from rlpd_cli.worker import main
-
-    return main([run_dir])
+    return worker_main([run_dir])
 
 
 def run_slurm(runs: list[PlannedRun], view: ProgressView, *, workers: int, folder: Path,

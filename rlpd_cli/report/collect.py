@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from rlpd_cli.ablations import FACTORS
 from rlpd_cli.errors import RlpdError
 from rlpd_cli.report.curves import Run, clean_run
 from rlpd_cli.results import EVAL_CSV, TRAIN_CSV, RunDir, find_run_dirs
@@ -183,8 +184,6 @@ def _infer_levels(metas: list[dict[str, Any]], warnings: list[str]) -> None:
     `layernorm=on` in the ablation figure. Only registry factors, only within a suite, only on an exact
     and unique match of the level's fields.
     """
-    from rlpd_cli.ablations import FACTORS
-
     ablated: dict[str, set[str]] = {}
     for m in metas:
         for f in m["factors"]:

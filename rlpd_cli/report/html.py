@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from rlpd_cli.video import latest_video
+
 EMBED_VIDEO_BYTES = 3_000_000
 _MIME = {".png": "image/png", ".svg": "image/svg+xml", ".mp4": "video/mp4", ".gif": "image/gif"}
 _CSS = """
@@ -28,8 +30,6 @@ figure{margin:1.5rem 0}img,video{max-width:100%}figcaption{color:#555;font-size:
 
 def latest_videos(runs: pd.DataFrame, results_dir: Path) -> list[tuple[str, str, int, Path]]:
     """(task, variant, step, path) of the last video of each task x variant."""
-    from rlpd_cli.video import latest_video
-
     best: dict[tuple[str, str], tuple[int, int, Path]] = {}
     for row in runs.itertuples(index=False):
         found = latest_video(Path(results_dir) / str(row.path))

@@ -11,6 +11,7 @@ from rich.markup import escape
 from rich.table import Table
 from rich.text import Text
 
+from rlpd_cli.output import show
 from rlpd_cli.report.stability import SOLVED
 from rlpd_cli.report.summary import BUDGETS
 
@@ -186,8 +187,6 @@ def print_report(console: Console, summary: pd.DataFrame, reference: str | None,
             cells.append(_poi(row))
         table.add_row(*[Text(c) for c in cells], style="bold" if row["scope"] != "task" else None)
         prev = row["task"]
-    from rlpd_cli.output import show
-
     show(console, table)
     for w in warnings:
         console.print(f"[yellow]warning:[/] {escape(w)}", highlight=False, soft_wrap=True)
