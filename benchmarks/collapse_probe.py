@@ -60,12 +60,12 @@ def main(argv: list[str] | None = None) -> None:
     from rlpd_cli.worker import configure_xla
 
     configure_xla()  # the worker's XLA flags, before JAX starts
-    from rlpd_cli import agents, runner, train
+    from rlpd_cli import agents, api, train
     from rlpd_cli.tasks import registry
 
-    suite = runner.load(Path(args.suite), args.overrides)
+    suite = api.load_suite(args.suite, args.overrides)
     out = Path(args.out or tempfile.mkdtemp(prefix="rlpd-probe-"))
-    runs = [r for r in runner.plan(suite, out, seeds=None) if r.spec.seed == args.seed
+    runs = [r for r in api.plan(suite, out) if r.spec.seed == args.seed
             and (args.variant is None or r.spec.variant == args.variant)]
     if not runs:
         raise SystemExit("no such run in the suite (check --variant and --seed)")

@@ -34,10 +34,10 @@ from pathlib import Path
 from rlpd_cli.worker import configure_xla
 configure_xla()
 import numpy as np
-from rlpd_cli import agents, runner
+from rlpd_cli import agents, api
 from rlpd_cli.data import MixedSampler, ReplayBuffer
-suite = runner.load(Path(sys.argv[1]), [])
-spec = [r for r in runner.plan(suite, Path(sys.argv[3]), seeds=None) if r.spec.variant == sys.argv[2]][0].spec
+suite = api.load_suite(sys.argv[1])
+spec = [r for r in api.plan(suite, sys.argv[3]) if r.spec.variant == sys.argv[2]][0].spec
 cfg, obs_dim, act_dim = spec.agent, int(sys.argv[4]), int(sys.argv[5])
 agent = agents.create_agent(cfg, obs_dim, act_dim, 0)
 rng = np.random.default_rng(0)
@@ -73,10 +73,10 @@ def acting_times(suite: str, variant: str, obs_dim: int, act_dim: int, calls: in
     import jax.numpy as jnp
     import numpy as np
 
-    from rlpd_cli import agents, runner
+    from rlpd_cli import agents, api
     from rlpd_cli.agents import sac
 
-    spec = [r for r in runner.plan(runner.load(Path(suite), []), Path(tempfile.mkdtemp()), seeds=None)
+    spec = [r for r in api.plan(api.load_suite(suite), tempfile.mkdtemp())
             if r.spec.variant == variant][0].spec
     agent = agents.create_agent(spec.agent, obs_dim, act_dim, 0)
     if agents.family(agent.config) is not sac:

@@ -1,7 +1,9 @@
-"""The `rlpd` command line. Commands parse, call the library, and render; nothing else lives here."""
+"""The `rlpd` command line. Commands parse, call the Python API (rlpd_cli/api.py), and print; nothing else
+lives here. Of our package it imports only the API, the error types and the printing helpers (output.py)."""
 
 from __future__ import annotations
 
+import math
 import os
 import shlex
 import signal
@@ -9,14 +11,23 @@ import sys
 from pathlib import Path
 from typing import Annotated
 
-import numpy as np
 import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from rlpd_cli import api
 from rlpd_cli.errors import RlpdError, UsageError
-from rlpd_cli.output import cell_text, check_format, emit, show, to_json
+from rlpd_cli.output import (
+    STATE_STYLE,
+    cell_text,
+    check_format,
+    emit,
+    fmt_duration,
+    progress_callback,
+    show,
+    to_json,
+)
 
 EXIT_CODES = ("Exit codes: 0 success; 1 a run failed or diverged (see `rlpd status`), or another error of ours; "
               "2 a usage error: a bad suite, --set, option value, name or path; 3 runs still running in another "
@@ -89,33 +100,19 @@ def _complete_list(names: list[str], incomplete: str) -> list[str]:
 
 
 def _complete_tasks(incomplete: str) -> list[str]:
-    from rlpd_cli.tasks.registry import task_names
-
-    return _complete_list(sorted(task_names()), incomplete)
+    return _complete_list(sorted(api.task_names()), incomplete)
 
 
 def _complete_factors(incomplete: str) -> list[str]:
-    from rlpd_cli.ablations import FACTORS
-
-    return [n for n in FACTORS if n.startswith(incomplete)]
+    return [n for n in api.factor_names() if n.startswith(incomplete)]
 
 
 def _complete_trackers(incomplete: str) -> list[str]:
-    from rlpd_cli.api import TRACKERS
-
-    return _complete_list(list(TRACKERS), incomplete)
+    return _complete_list(list(api.TRACKERS), incomplete)
 
 
 def _complete_backends(incomplete: str) -> list[str]:
-    from rlpd_cli.preflight import BACKENDS
-
-    return [b for b in BACKENDS if b.startswith(incomplete)]
-
-
-def _seeds(value: str | None) -> int | list[int] | None:
-    from rlpd_cli.plan import parse_seeds
-
-    return None if value is None else parse_seeds(value)
+    return [b for b in api.backend_names() if b.startswith(incomplete)]
 
 
 def _csv(value: str | None) -> list[str] | None:
@@ -185,10 +182,8 @@ def run(
     trained again: in its own folder it is skipped, in another folder it is reused (copied in). A run that
     another process is still running is left to it and reported (exit 3), or followed with --wait.
     """
-    from rlpd_cli import api
-
     suite = api.load_suite(suite_file, set_ or [], log=log, video=video)
-    runs = api.plan(suite, out, seeds=_seeds(seeds), tasks=_csv(tasks), variants=_csv(variants))
+    runs = api.plan(suite, out, seeds=seeds, tasks=_csv(tasks), variants=_csv(variants))
     _execute(suite, runs, out, dry_run=dry_run, force=force, workers=workers, backend=backend,
              ray_address=ray_address, download=download, wait=wait, suite_file=suite_file)
 
@@ -226,36 +221,29 @@ def ablate(
     ablation. A level whose run id already finished under OUT (e.g. layernorm=on is the suite's rlpd
     variant) is reused from there, not trained again.
     """
-    from rlpd_cli import api, runner
-
     if suite_arg is not None and suite_file is not None and suite_arg != suite_file:
         raise UsageError(f"two suites given: {suite_arg} and --suite {suite_file}", hint="give one of them")
     chosen = suite_arg or suite_file or QUICKSTART
     suite = api.load_suite(chosen, set_ or [], log=log, video=video)
-    table = api.ablation_variants(factor, levels or [])
-    runs = api.plan(suite, runner.ablation_root(out, factor), seeds=_seeds(seeds), tasks=_csv(tasks),
-                    variant_table=table)
+    runs = api.plan_ablation(suite, factor, levels or [], out, seeds=seeds, tasks=_csv(tasks))
     _execute(suite, runs, out, dry_run=dry_run, force=force, workers=workers, backend=backend,
              ray_address=ray_address, download=download, wait=wait, suite_file=chosen)
 
 
 def _execute(suite, runs, out: Path, *, suite_file: Path | None = None, **kw) -> None:
     """Run (or, with dry_run, show) `runs`; `out` is the results root, searched for reusable runs."""
-    from rlpd_cli import preflight, runner
-
     folder = runs[0].run_dir.path.parents[2] if runs else out / suite.name  # OUT[/ablations/F]/<suite>
     if kw.pop("dry_run"):
-        preflight.check_launch(suite, kw["backend"], kw["workers"])
-        table, notes = preflight.dry_run(suite, runs, out, force=kw["force"], download=kw["download"],
-                                         workers=kw["workers"] or suite.launcher.workers, suite_file=suite_file)
+        table, notes = api.dry_run(suite, runs, out, force=kw["force"], download=kw["download"],
+                                   workers=kw["workers"], backend=kw["backend"], suite_file=suite_file)
         show(console, table)
         for note in notes:
             console.print(note, highlight=False)
         return
     command = "rlpd " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    result = runner.execute(suite, runs, out, console=console, **kw)
+    result = api.execute(suite, runs, out, console=console, **kw)
     console.print()
-    show(console, runner.summary_table(result))
+    show(console, api.summary_table(result))
     report_cmd = f"rlpd report {shlex.quote(str(folder))}"
     if result.interrupted:
         console.print(f"[yellow]Interrupted.[/] Finished runs are kept; unfinished ones resume from their last "
@@ -263,10 +251,10 @@ def _execute(suite, runs, out: Path, *, suite_file: Path | None = None, **kw) ->
         raise typer.Exit(130)
     _print_verdict(runs)
     console.print(f"Results: [bold]{folder}[/]   Report: [bold]{report_cmd}[/]")
-    elsewhere = result.by_state.get(runner.ELSEWHERE, [])
+    elsewhere = api.runs_elsewhere(result)
     if elsewhere:  # not done: say where they run, and do not exit 0 (a script would report half a run)
         taken_over = [r for r in elsewhere if r not in result.found_running]  # not announced at the start
-        for line in preflight.elsewhere_lines(preflight.running_elsewhere(taken_over), out, wait=False):
+        for line in api.elsewhere_lines(taken_over, out, wait=False):
             console.print(line, highlight=False)
         console.print(f"[yellow]{len(elsewhere)} run(s) not done[/]: still running in another process (above). "
                       f"Rerun with --wait to wait for them; `rlpd status {shlex.quote(str(out))}` follows them.",
@@ -287,23 +275,21 @@ def _execute(suite, runs, out: Path, *, suite_file: Path | None = None, **kw) ->
             if not failed:
                 raise typer.Exit(130)
         unfinished = sum(len(v) for k, v in result.by_state.items()
-                         if k not in ("done", runner.ELSEWHERE, "interrupted"))
+                         if k not in ("done", "interrupted")) - len(elsewhere)  # failed, diverged, never ended
         raise RlpdError(f"{len(failed) or unfinished} run(s) did not finish",
                         hint="fix the cause and rerun the same command: finished runs are skipped")
 
 
 def _print_verdict(runs) -> None:
     """Final score per task x variant (IQM [95 % CI] over seeds) and whether the best one is clearly ahead."""
-    from rlpd_cli import runner
-
-    scores, sentences = runner.verdict(runs)
+    scores, sentences = api.verdict(runs)
     if not scores:
         return
     by_task: dict[str, list] = {}
     for s in scores:
         by_task.setdefault(s.task, []).append(s)
     for task, rows in by_task.items():
-        parts = [f"{escape(r.variant)} {r.iqm:.0f}" + (f" [{r.lo:.0f}, {r.hi:.0f}]" if np.isfinite(r.lo) else "")
+        parts = [f"{escape(r.variant)} {r.iqm:.0f}" + (f" [{r.lo:.0f}, {r.hi:.0f}]" if math.isfinite(r.lo) else "")
                  for r in sorted(rows, key=lambda r: -r.iqm)]
         n = max(r.n for r in rows)
         console.print(f"[bold]{escape(task)}[/] final score, IQM [95% CI] over {n} seed(s): " + "  ·  ".join(parts))
@@ -319,18 +305,12 @@ def validate(
     set_: SetOpt = None,
 ) -> None:
     """Check suites without running anything: the YAML, every field, task and variant, and the planned runs."""
-    from rlpd_cli import runner
-
-    files = sorted(p for p in suite_file.iterdir() if p.suffix in (".yaml", ".yml")) if suite_file.is_dir() \
-        else [suite_file]
-    if not files:
-        raise UsageError(f"{suite_file}: no *.yaml suite files in this directory",
-                         hint="give a suite file, e.g. suites/quickstart.yaml, or a directory holding some")
+    files = api.suite_files(suite_file)
     bad = 0
     for path in files:
         try:
-            suite = runner.load(path, set_ or [])
-            runs = runner.plan(suite, Path("results"))
+            suite = api.load_suite(path, set_ or [])
+            runs = api.plan(suite, Path("results"))
         except RlpdError as exc:
             if _debug["on"]:
                 raise
@@ -359,13 +339,10 @@ def status(
     """
     import time
 
-    from rlpd_cli.api import status as status_rows
-    from rlpd_cli.launch.progress import STYLE, fmt_duration
-
     fmt = check_format(fmt)
 
     def draw() -> list[dict]:
-        rows = status_rows(results_dir)
+        rows = api.status(results_dir)
         title = f"{len(rows)} run(s) in {results_dir}"
         if fmt != "table":
             emit(console, rows, fmt)
@@ -373,7 +350,7 @@ def status(
             shown = [{**r, "step": f"{r['step']:,}/{r['total_steps']:,}", "wall": fmt_duration(r["wall_time_s"])}
                      for r in rows]
             emit(console, shown, fmt, title=title, columns=["run", "state", "step", "score", "wall", "note"],
-                 style=lambda col, v: STYLE.get(v) if col == "state" else None,
+                 style=lambda col, v: STATE_STYLE.get(v) if col == "state" else None,
                  formatters={"score": lambda v: f"{v:.1f}" if isinstance(v, float) else "-", "note": str})
         return rows
 
@@ -392,11 +369,9 @@ def status(
 @app.command("tasks")
 def tasks_cmd(fmt: FormatOpt = "table") -> None:
     """List known tasks: domain, dataset, and whether the dataset is available locally."""
-    from rlpd_cli.tasks.registry import list_tasks
-
     rows = [{"task": r["name"], "domain": r["domain"], "preset": r.get("preset"),
              "obs": "pixels" if r.get("pixels") else "state", "dataset": r.get("dataset"),
-             "local": bool(r.get("available"))} for r in list_tasks()]
+             "local": bool(r.get("available"))} for r in api.list_tasks()]
     emit(console, rows, fmt, title="Tasks", style=lambda col, v: ("green" if v else "dim") if col == "local" else None)
     if fmt == "table":
         console.print("[dim]Any dm_control task: `env: dmc:DOMAIN-TASK` with `pixels: true|false` in a suite's task "
@@ -407,21 +382,11 @@ def tasks_cmd(fmt: FormatOpt = "table") -> None:
 def config_cmd(fmt: FormatOpt = "table") -> None:
     """Every agent.* and budget.* field with its default (what --set and a suite's agent: / budget: take),
     and the presets (json: all three; csv: the fields, with their section)."""
-    from rlpd_cli.agents.config import ALGO_PRESETS, DOMAIN_PRESETS, IQL_DOMAIN_PRESETS, AgentConfig
-    from rlpd_cli.specs import Budget
-
-    fields = [{"field": name, "default": f.default, "meaning": f.description or ""}
-              for name, f in AgentConfig.model_fields.items()]
-    budget = [{"field": name, "default": f.default, "meaning": f.description or ""}
-              for name, f in Budget.model_fields.items()]
-    presets = [{"preset": f"{kind}: {name}", "fields": values}
-               for kind, table in (("preset", DOMAIN_PRESETS), ("algo", ALGO_PRESETS))
-               for name, values in table.items()]
-    presets += [{"preset": f"algo: iql_finetune + preset: {name} (official IQL configs)", "fields": values}
-                for name, values in IQL_DOMAIN_PRESETS.items()]
+    reference = api.config_reference()
+    fields, budget, presets = reference["fields"], reference["budget"], reference["presets"]
     fmt = check_format(fmt)
     if fmt == "json":
-        console.file.write(to_json({"fields": fields, "budget": budget, "presets": presets}) + "\n")
+        console.file.write(to_json(reference) + "\n")
         return
     if fmt == "csv":
         emit(console, [{**f, "section": "agent"} for f in fields] + [{**f, "section": "budget"} for f in budget], fmt)
@@ -437,9 +402,7 @@ def config_cmd(fmt: FormatOpt = "table") -> None:
 @app.command()
 def factors(fmt: FormatOpt = "table") -> None:
     """List ablation factors, their levels and what each level changes."""
-    from rlpd_cli.ablations import factor_table
-
-    emit(console, factor_table(), fmt, title="Ablation factors (rlpd ablate --factor NAME [--levels a,b])")
+    emit(console, api.list_factors(), fmt, title="Ablation factors (rlpd ablate --factor NAME [--levels a,b])")
 
 
 @app.command()
@@ -463,9 +426,6 @@ def report(
     curves_domains.png is the paper's main figure per domain (every variant of the results, e.g. RLPD,
     SACfD, the prior SoTA and Online); offline pre-training (IQL) is drawn shaded at negative steps.
     """
-    from rlpd_cli.api import require_run_dirs
-    from rlpd_cli.report import FORMATS, build_report
-
     names = {}
     for item in label or []:
         variant, sep, name = item.partition("=")
@@ -477,14 +437,15 @@ def report(
         raise UsageError(f"--figures {figures} and --formats {formats}: --formats is --figures' old name",
                          hint="give --figures only")
     kinds = [k.lower().lstrip(".") for k in _csv(figures or formats) or ["png"]]
-    bad = [k for k in kinds if k not in FORMATS]
+    known = api.figure_formats()
+    bad = [k for k in kinds if k not in known]
     if bad:
         raise UsageError(f"{'--formats' if formats else '--figures'} {','.join(kinds)}: unknown figure format "
                          f"{bad[0]!r}",
-                         hint=f"use a comma-separated subset of {','.join(FORMATS)}")
-    require_run_dirs(results_dir)
-    result = build_report(results_dir, out=out, formats=tuple(kinds), reference=reference,
-                          console=console if fmt == "table" else None, labels=names)
+                         hint=f"use a comma-separated subset of {','.join(known)}")
+    api.require_run_dirs(results_dir)
+    result = api.report(results_dir, out=out, formats=tuple(kinds), reference=reference,
+                        console=console if fmt == "table" else None, labels=names)
     if fmt != "table":
         for w in result.warnings:
             err_console.print(f"[yellow]warning:[/] {escape(w)}", highlight=False)
@@ -503,23 +464,21 @@ def doctor(fmt: Annotated[str, typer.Option("--format", metavar="text|json", hel
     dataset store (writable, what is local), the quickstart's data, the compile cache, and each optional extra
     (ray, slurm, wandb, tensorboard, video, download). ok / warn (an optional feature) / FAIL.
     """
-    from rlpd_cli import doctor as doc
-
     value = (fmt or "").strip().lower()
     if value not in ("text", "json"):
         raise UsageError(f"--format {fmt!r}: expected text or json", hint="e.g. rlpd doctor --format json")
-    checks = doc.run_checks()
-    report = doc.as_json(checks)
+    report = api.doctor()
     if value == "json":
         console.file.write(to_json(report) + "\n")
     else:
-        mark = {doc.OK: "[green]ok  [/]", doc.WARN: "[yellow]warn[/]", doc.FAIL: "[bold red]FAIL[/]"}
-        width = max(len(c.name) for c in checks)
+        checks = report["checks"]
+        mark = {"ok": "[green]ok  [/]", "warn": "[yellow]warn[/]", "fail": "[bold red]FAIL[/]"}
+        width = max(len(c["name"]) for c in checks)
         for c in checks:
-            console.print(f"{mark[c.status]} {c.name:<{width}}  {escape(c.detail)}", highlight=False)
-            if c.hint and c.status != doc.OK:
-                console.print(f"     {'':<{width}}  [dim]-> {escape(c.hint)}[/]", highlight=False)
-        warned = sum(c.status == doc.WARN for c in checks)
+            console.print(f"{mark[c['status']]} {c['name']:<{width}}  {escape(c['detail'])}", highlight=False)
+            if c["hint"] and c["status"] != "ok":
+                console.print(f"     {'':<{width}}  [dim]-> {escape(c['hint'])}[/]", highlight=False)
+        warned = sum(c["status"] == "warn" for c in checks)
         console.print("The quickstart can run on this machine" + (f" ({warned} warning(s): optional features)."
                                                                    if warned else ".") if report["ok"] else
                       "[bold red]The quickstart cannot run here yet[/]: fix the FAIL line(s) above.")
@@ -531,13 +490,10 @@ def doctor(fmt: Annotated[str, typer.Option("--format", metavar="text|json", hel
 @data_app.command("list")
 def data_list() -> None:
     """Known datasets (local or not) with size and path."""
-    from rlpd_cli.data.store import datasets_root, list_datasets
-    from rlpd_cli.tasks.registry import known_dataset_refs
-
-    table = Table(title=f"Datasets (store: {datasets_root()})")
+    table = Table(title=f"Datasets (store: {api.datasets_root()})")
     for col in ("id", "local", "episodes", "size (MB)", "path"):
         table.add_column(col, overflow="fold")
-    for row in list_datasets(known_dataset_refs()):
+    for row in api.list_datasets():
         size = row.get("size_mb")
         table.add_row(row["id"], "[green]yes[/]" if row.get("local") else "[dim]no[/]",
                       str(row.get("episodes") or "-"), f"{size:.1f}" if size else "-", str(row.get("path") or "-"))
@@ -547,9 +503,7 @@ def data_list() -> None:
 @data_app.command("download")
 def data_download(dataset_id: Annotated[str, typer.Argument(help="Minari dataset id, e.g. D4RL/antmaze/umaze-v1")]):
     """Download a Minari dataset into the store (needs `pip install -e '.\\[download]'` and internet)."""
-    from rlpd_cli.data.store import download_dataset
-
-    path = download_dataset(dataset_id)
+    path = api.download_dataset(dataset_id)
     console.print(f"[green]downloaded[/] {dataset_id} -> {path}")
 
 
@@ -558,13 +512,7 @@ def data_import(path: Annotated[Path, typer.Argument(help=(
         "A Minari dataset directory, a D4RL HDF5 file, or V-D4RL data (a root holding "
         "main/<domain_task>/<level>/64px/*.npz, or one 64px folder)."))]):
     """Copy a dataset you already have into the store."""
-    from rlpd_cli.data.store import import_dataset
-
-    if not path.exists():
-        raise UsageError(f"{path}: no such file or directory",
-                         hint="give a Minari dataset directory, a D4RL .hdf5 file or a V-D4RL folder")
-
-    dataset_id = import_dataset(str(path))
+    dataset_id = api.import_dataset(path)
     console.print(f"[green]imported[/] {path} as {dataset_id}")
 
 
@@ -591,20 +539,11 @@ def data_generate(
     """
     import time
 
-    from rlpd_cli.datagen import generate_dataset, generate_from_policies
-    from rlpd_cli.runner import progress_callback
-
     started = time.perf_counter()
     with progress_callback(console, f"generating {name}") as cb:
-        if policies is not None:
-            dataset_id = generate_from_policies(name, policies, level, size, seed, progress=cb, force=force)
-        else:
-            dataset_id = generate_dataset(name, progress=cb, force=force)
-    from rlpd_cli.data.vd4rl import is_generated_vd4rl_ref
-    from rlpd_cli.datagen.locomotion import dataset_summary
-    from rlpd_cli.datagen.pixels import pixel_summary
-
-    summary = pixel_summary(dataset_id) if is_generated_vd4rl_ref(dataset_id) else dataset_summary(dataset_id)
+        dataset_id = api.generate_dataset(name, policies=policies, level=level, size=size, seed=seed, force=force,
+                                          progress=cb)
+    summary = api.dataset_summary(dataset_id)
     console.print(f"[green]generated[/] {dataset_id}  {summary}  ({time.perf_counter() - started:.0f} s)",
                   highlight=False)
 
@@ -634,13 +573,10 @@ def data_train_behaviour(
     """
     import time
 
-    from rlpd_cli.datagen.behaviour import finalize_behaviour, train_behaviour
-
-    work_dir = work_dir or Path.home() / ".rlpd" / "behaviour" / body
-    policies = policies or work_dir / "policies"
+    work_dir, policies = api.behaviour_dirs(body, work_dir, policies)
     started = time.perf_counter()
 
-    def show(row: dict) -> None:
+    def print_row(row: dict) -> None:
         rate = ""
         if row["wall_time_s"] > 0 and row["step"] > 0:
             rate = f"  {row['step'] / row['wall_time_s']:.0f} steps/s"
@@ -650,9 +586,9 @@ def data_train_behaviour(
                       f"± {row['return_std']:6.1f}  {row['wall_time_s'] / 60:6.1f} min{rate}", highlight=False)
 
     console.print(f"training {body} in {work_dir} (resumes if stopped; Ctrl-C checkpoints)")
-    train_behaviour(body, work_dir, steps=steps, env_id=env, seed=seed, eval_every=eval_every,
-                    start_training=start_training, progress=show)
-    record = finalize_behaviour(work_dir, policies, log=lambda m: console.print(m, highlight=False))
+    record = api.train_behaviour(body, env=env, steps=steps, work_dir=work_dir, policies=policies, seed=seed,
+                                 eval_every=eval_every, start_training=start_training, progress=print_row,
+                                 log=lambda m: console.print(m, highlight=False))
     console.print(
         f"[green]done[/] {body}: {record['trained_steps']} steps in {record['train_wall_time_s'] / 60:.0f} min "
         f"({record['cpu']}); expert return {record['expert_return']:.1f} (step {record['expert_step']}), "

@@ -6,6 +6,10 @@ MuJoCo physics, an unwritable dataset store). `rlpd doctor` exits 1 when a check
 
 The MuJoCo GL check renders a frame the way pixel tasks do (dm_control's `Physics.render`, with the
 MUJOCO_GL backend runs use), in a subprocess: a broken GL driver can abort the process that tries it.
+
+Each check imports what it probes (jax, mujoco, the task registry, specs and plan) inside itself: a broken
+package then fails its own line, not the whole command. The Python API (`api.doctor`) calls this module,
+never the other way: what the checks use lies below both (`specs.load_suite`, `plan.plan_suite`, `preflight`).
 """
 
 from __future__ import annotations
@@ -242,13 +246,14 @@ def check_datasets() -> Check:
 
 def check_quickstart_data() -> Check:
     """Where the quickstart's offline dataset stands (generated on its first run when missing)."""
+    from rlpd_cli.plan import plan_suite
     from rlpd_cli.preflight import data_needs
-    from rlpd_cli.runner import load, plan
+    from rlpd_cli.specs import load_suite
 
     quickstart = Path(__file__).resolve().parent.parent / "suites" / "quickstart.yaml"
     if not quickstart.exists():
         return Check("quickstart-data", WARN, f"{quickstart} is not here (an installed, not a cloned, rlpd)")
-    needs = data_needs(plan(load(quickstart, []), Path("results")))
+    needs = data_needs(plan_suite(load_suite(quickstart), Path("results")))
     parts = [f"{n.task}: {n.dataset} {n.state}" for n in needs.values() if n.state != "not used"]
     return Check("quickstart-data", OK, "; ".join(parts) + " (no download needed)")
 

@@ -12,11 +12,12 @@ hands them to `emit`, so `--format table|csv|json` show the same rows three ways
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from rich.console import Console
@@ -29,6 +30,9 @@ FORMATS = ("table", "csv", "json")
 FORMAT_HELP = ("Output format: table (human; never cuts names, also in a pipe), csv or json (the same rows, "
                "for scripts).")
 _WIDE = 100_000  # wider than any row: a non-terminal table takes its natural width
+# A run's state as `rlpd status` and the live progress table colour it.
+STATE_STYLE = {"done": "green", "failed": "red", "diverged": "magenta", "interrupted": "yellow",
+               "running": "cyan", "queued": "dim"}
 
 
 def check_format(fmt: str) -> str:
@@ -146,3 +150,35 @@ def _clean(value: Any) -> Any:
     if isinstance(value, str | int | float | bool) or value is None:
         return value
     return str(value)
+
+
+def fmt_duration(seconds: float | None) -> str:
+    """Seconds as m:ss or h:mm:ss; "-" when unknown (None, NaN, negative)."""
+    if seconds is None or seconds != seconds or seconds < 0:
+        return "-"
+    seconds = int(seconds)
+    h, rem = divmod(seconds, 3600)
+    m, s = divmod(rem, 60)
+    return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
+
+
+@contextlib.contextmanager
+def progress_callback(console: Console, description: str) -> Iterator[Callable[[int, int], None]]:
+    """A `progress(done, total)` callback drawing one rich bar; silent until first called."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn  # ~20 ms: not at --help
+
+    progress = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                        TimeRemainingColumn(), console=console, transient=True)
+    state: dict[str, int] = {}
+
+    def update(done: int, total: int) -> None:
+        if "id" not in state:
+            progress.start()
+            state["id"] = progress.add_task(description, total=total)
+        progress.update(state["id"], completed=done, total=total)
+
+    try:
+        yield update
+    finally:
+        if "id" in state:
+            progress.stop()

@@ -28,6 +28,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from rlpd_cli.errors import RlpdError, UsageError
+from rlpd_cli.output import fmt_duration
 from rlpd_cli.plan import PlannedRun
 from rlpd_cli.results import RunDir, find_run_dirs, run_id_of
 from rlpd_cli.specs import Suite
@@ -239,8 +240,6 @@ def suite_cost_note(path: Path | None) -> str | None:
 def dry_run(suite: Suite, runs: list[PlannedRun], root: Path, *, force: bool = False, download: bool = False,
             workers: int | None = None, suite_file: Path | None = None) -> tuple[Table, list[str]]:
     """The plan as a table (one row per run: its state, its data, its estimated time) and the notes under it."""
-    from rlpd_cli.launch.progress import fmt_duration
-
     folder = runs[0].run_dir.path.parents[2] if runs else Path(root) / suite.name
     busy = {b.run.run_dir.path: b for b in running_elsewhere(runs)}
     reuse = {} if force else {run.run_dir.path: source

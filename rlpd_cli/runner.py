@@ -1,55 +1,23 @@
-"""What `rlpd run` and `rlpd ablate` do, as library calls: load, plan, check data, launch, summarize."""
+"""What `rlpd run` and `rlpd ablate` do after planning, as library calls: check the launch settings, reuse
+finished run ids, make the datasets local, launch, summarize, and the verdict. Loading and planning are
+`specs.load_suite` and `plan.plan_suite` (the Python API, `api.py`, is the front door to both)."""
 
 from __future__ import annotations
 
-import contextlib
 import os
-from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from rlpd_cli.errors import SuiteError
 from rlpd_cli.launch import ELSEWHERE, LaunchResult, launch, local_backend, ray_backend, slurm_backend
-from rlpd_cli.plan import PlannedRun, Variant, plan_suite
+from rlpd_cli.output import progress_callback
+from rlpd_cli.plan import PlannedRun
 from rlpd_cli.preflight import check_launch, elsewhere_lines, free_cpus, reusable, running_elsewhere
 from rlpd_cli.results import adopt_finished
-from rlpd_cli.specs import Suite, load_suite
-
-
-def load(path: Path, overrides: list[str]) -> Suite:
-    return load_suite(path, overrides)
-
-
-def plan(suite: Suite, out: Path, **kw) -> list[PlannedRun]:
-    return plan_suite(suite, Path(out), **kw)
-
-
-def ablation_root(out: Path, factors: list[str]) -> Path:
-    """Where `rlpd ablate` plans its runs: OUT/ablations/<factor>[+<factor>...]/, so that a suite's own
-    folder (OUT/<suite>/) and its report hold only the suite's variants. A level whose run id finished
-    elsewhere under OUT (the suite's baseline) is reused from there (preflight.reusable)."""
-    return Path(out) / "ablations" / "+".join(dict.fromkeys(factors))
-
-
-def ablation_variants(factors: list[str], levels: list[str]) -> dict[str, Variant]:
-    """--factor a --factor b --levels a=x,y  ->  the grid of variants (one registry: ablations.py)."""
-    from rlpd_cli.ablations import factor_variants
-
-    chosen: dict[str, list[str]] = {}
-    for item in levels:
-        name, sep, values = item.partition("=")
-        if sep:
-            chosen[name.strip()] = [v.strip() for v in values.split(",") if v.strip()]
-        elif len(factors) == 1:
-            chosen[factors[0]] = [v.strip() for v in item.split(",") if v.strip()]
-        else:
-            raise SuiteError(f"--levels {item!r}: with several factors write FACTOR=a,b")
-    return factor_variants(factors, chosen or None)
+from rlpd_cli.specs import Suite
 
 
 def ensure_datasets(runs: list[PlannedRun], console: Console, download: bool = False) -> None:
@@ -68,26 +36,6 @@ def ensure_datasets(runs: list[PlannedRun], console: Console, download: bool = F
         task = get_task(run.spec.task)
         with progress_callback(console, f"dataset for {task.name}") as cb:
             datagen.ensure_dataset(task, progress=cb, download=download)
-
-
-@contextlib.contextmanager
-def progress_callback(console: Console, description: str) -> Iterator[Callable[[int, int], None]]:
-    """A `progress(done, total)` callback drawing one rich bar; silent until first called."""
-    progress = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-                        TimeRemainingColumn(), console=console, transient=True)
-    state: dict[str, int] = {}
-
-    def update(done: int, total: int) -> None:
-        if "id" not in state:
-            progress.start()
-            state["id"] = progress.add_task(description, total=total)
-        progress.update(state["id"], completed=done, total=total)
-
-    try:
-        yield update
-    finally:
-        if "id" in state:
-            progress.stop()
 
 
 def execute(suite: Suite, runs: list[PlannedRun], out: Path, *, console: Console, force: bool = False,

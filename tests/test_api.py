@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 import sys
 
 import pandas as pd
@@ -76,3 +77,29 @@ def test_cli_flags_set_trackers_and_videos_and_reject_unknown_trackers(tmp_path)
     assert run.spec.budget.video_every == 1 and run.spec.logging.trackers == ["tensorboard", "wandb"]
     bad = rlpd("run", str(suite), "--log", "mlflow", "--dry-run")
     assert bad.returncode == 2 and "unknown tracker" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_every_api_function_is_documented_and_listed():
+    """Every public function of the API (what the CLI's commands call: tests/test_architecture.py checks that
+    cli.py imports nothing else of ours) has a docstring and is listed in the API's module docstring and in
+    the README's Python API section."""
+    import inspect
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    public = [name for name, f in vars(api).items()
+              if inspect.isfunction(f) and f.__module__ == api.__name__ and not name.startswith("_")]
+    assert len(public) > 30
+    for name in public:
+        assert inspect.getdoc(getattr(api, name)), name
+        assert re.search(rf"\b{name}\b", api.__doc__), f"{name} is not in api.py's docstring"
+        assert f"`{name}`" in readme, f"{name} is not in the README's Python API section"
+
+
+def test_rlpd_help_loads_no_heavy_module():
+    """`rlpd --help` imports the API, not what its functions use (numpy, pydantic, pandas, JAX, ...)."""
+    heavy = ("numpy", "pydantic", "pandas", "matplotlib", "jax", "gymnasium", "minari", "ray", "yaml")
+    code = f"import sys, rlpd_cli.cli; print([m for m in {heavy!r} if m in sys.modules])"
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert loaded.strip() == "[]", loaded

@@ -270,8 +270,8 @@ def test_empty_minari_dataset_is_one_clear_error(store):
 
 
 def test_import_d4rl_file_and_minari_dir(store, tmp_path):
-    from rlpd_cli.data.store import import_dataset, list_datasets, resolve
-    from rlpd_cli.tasks.registry import known_dataset_refs
+    from rlpd_cli.api import list_datasets
+    from rlpd_cli.data.store import import_dataset, resolve
 
     src = make_d4rl_hdf5(tmp_path / "elsewhere" / "walker2d-medium-v2.hdf5", "Walker2d-v5", episodes=2, steps=10)
     assert import_dataset(str(src)) == "d4rl/walker2d-medium-v2"
@@ -279,7 +279,7 @@ def test_import_d4rl_file_and_minari_dir(store, tmp_path):
     make_minari_standin("D4RL/pen/human-v2", episodes=1, steps=5)
     src_dir = store / "minari" / "D4RL/pen/human-v2"
     assert import_dataset(str(src_dir), dataset_id="mine/pen-copy-v0") == "mine/pen-copy-v0"
-    rows = {r["id"]: r for r in list_datasets(known_dataset_refs())}
+    rows = {r["id"]: r for r in list_datasets()}  # the registry's datasets, the embedded ones, the store's
     assert rows["mine/pen-copy-v0"]["local"] and rows["mine/pen-copy-v0"]["episodes"] == 1
     assert rows["d4rl/walker2d-medium-v2"]["local"] and rows["d4rl/walker2d-medium-v2"]["episodes"] == 2
     assert not rows["D4RL/antmaze/large-play-v1"]["local"]

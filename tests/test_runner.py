@@ -17,7 +17,7 @@ import pytest
 from rich.console import Console
 from typer.testing import CliRunner
 
-from rlpd_cli import runner
+from rlpd_cli import api, runner
 from rlpd_cli.cli import app
 from rlpd_cli.results import EVAL_COLUMNS, TRAIN_COLUMNS, find_run_dirs
 
@@ -114,8 +114,8 @@ def test_two_runs_through_real_workers_then_rerun_skips(tmp_path, minari_store):
 def test_workers_get_runs_seed_major(tmp_path, minari_store):
     from rlpd_cli.launch import launch
 
-    suite = runner.load(tiny_suite(tmp_path, variants="rlpd: {}\n  online: {algo: online}", seeds=2), [])
-    runs = runner.plan(suite, tmp_path / "out")
+    suite = api.load_suite(tiny_suite(tmp_path, variants="rlpd: {}\n  online: {algo: online}", seeds=2))
+    runs = api.plan(suite, tmp_path / "out")
     assert [(r.spec.variant, r.spec.seed) for r in runs] == [("rlpd", 0), ("rlpd", 1), ("online", 0), ("online", 1)]
     handed: list[tuple[str, int]] = []
 
@@ -132,8 +132,8 @@ def test_a_run_another_launcher_takes_over_is_left_to_it_without_an_error(tmp_pa
     worker, is reported as running elsewhere; the launch is still ok (it used to exit 1, "0 runs failed")."""
     from rlpd_cli.launch import ELSEWHERE, launch, local_backend
 
-    suite = runner.load(tiny_suite(tmp_path, steps=200, seeds=2), [])
-    runs = runner.plan(suite, tmp_path / "out")
+    suite = api.load_suite(tiny_suite(tmp_path, steps=200, seeds=2))
+    runs = api.plan(suite, tmp_path / "out")
     held = []
 
     def backend(todo, view):  # the other launcher's worker takes seed 0 between planning and starting
@@ -395,8 +395,8 @@ def test_waiting_for_a_run_whose_other_worker_dies_records_it_failed_so_a_rerun_
     with why, so the next command resumes it from its checkpoint instead of leaving it `running` forever."""
     from rlpd_cli.launch import launch
 
-    suite = runner.load(tiny_suite(tmp_path, steps=200), [])
-    (run,) = runner.plan(suite, tmp_path / "out")
+    suite = api.load_suite(tiny_suite(tmp_path, steps=200))
+    (run,) = api.plan(suite, tmp_path / "out")
     run.run_dir.write_spec(run.spec)
     run.run_dir.update_status(state="running", step=120, total_steps=200, pid=999_999)
     holder = subprocess.Popen([sys.executable, "-c", "import fcntl, sys, time; f = open(sys.argv[1], 'ab'); "

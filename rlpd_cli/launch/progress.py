@@ -11,21 +11,12 @@ from rich.progress_bar import ProgressBar
 from rich.table import Table
 from rich.text import Text
 
+from rlpd_cli.output import STATE_STYLE, fmt_duration
+
 if TYPE_CHECKING:
     from rlpd_cli.plan import PlannedRun
 
 ENDED = ("done", "failed", "diverged", "interrupted")
-STYLE = {"done": "green", "failed": "red", "diverged": "magenta", "interrupted": "yellow", "running": "cyan",
-         "queued": "dim"}
-
-
-def fmt_duration(seconds: float | None) -> str:
-    if seconds is None or seconds != seconds or seconds < 0:
-        return "-"
-    seconds = int(seconds)
-    h, rem = divmod(seconds, 3600)
-    m, s = divmod(rem, 60)
-    return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
 
 
 class ProgressView:
@@ -68,7 +59,7 @@ class ProgressView:
         extra = f"score {score:.1f}" if isinstance(score, int | float) else ""
         if state != "done" and status.get("error"):
             extra = str(status["error"]).splitlines()[0][:160]
-        text = Text(f"{state:>11} ", style=STYLE.get(state, ""))
+        text = Text(f"{state:>11} ", style=STATE_STYLE.get(state, ""))
         text.append(f"{run.label}  ")
         text.append(f"{extra}  ({fmt_duration(status.get('wall_time_s'))})", style="dim")
         return text
