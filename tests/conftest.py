@@ -1,17 +1,62 @@
-"""Shared fixtures: a private Minari store holding the embedded quickstart dataset, generated once."""
+"""Shared fixtures: a private Minari store holding the embedded quickstart dataset and one compilation cache,
+each made once per `pytest` session and shared by its xdist workers (`-n auto` in pyproject.toml)."""
 
 from __future__ import annotations
 
+import fcntl
 import os
+import shutil
+from collections.abc import Callable
+from pathlib import Path
 
 import pytest
+
+from rlpd_cli.agents.xla_flags import apply_cpu_xla_flags
+
+# The test process compiles with the workers' XLA flags, so that a program compiled here and the same program
+# compiled by a worker subprocess are one entry of the shared compilation cache (its key holds the flags).
+apply_cpu_xla_flags()
+
+
+def session_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """This session's folder that all its xdist workers see (each worker's basetemp is popen-gwN inside it)."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+def made_once(tmp_path_factory: pytest.TempPathFactory, name: str, make: Callable[[Path], None]) -> Path:
+    """`session_dir()/name`, filled by make(path) in whichever worker asks first; the others wait on a file
+    lock and get the finished folder (a failed make leaves no marker, so the next one tries again)."""
+    root = session_dir(tmp_path_factory)
+    path, done = root / name, root / f"{name}.done"
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.exists():
+            shutil.rmtree(path, ignore_errors=True)
+            path.mkdir()
+            make(path)
+            done.touch()
+    return path
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The tests that use a module-scoped fixture go to one xdist worker with the rest of their module's users
+    (`--dist loadgroup`), so that fixture (a real training run in some modules) is computed once, not per worker."""
+    for item in items:
+        defs = getattr(getattr(item, "_fixtureinfo", None), "name2fixturedefs", {})
+        if any(defs.get(name) and defs[name][-1].scope == "module" for name in item.fixturenames):
+            item.add_marker(pytest.mark.xdist_group(f"module-fixture:{item.module.__name__}"))
 
 
 @pytest.fixture(scope="session", autouse=True)
 def _compile_cache(tmp_path_factory):
-    """Workers started by tests share one fresh compilation cache, never the user's ~/.cache/rlpd/xla."""
+    """One fresh compilation cache for the session, never the user's ~/.cache/rlpd/xla: used by the test
+    processes (every xdist worker) and inherited by the run workers and scripts that tests start."""
+    from rlpd_cli.agents.xla_flags import apply_compile_cache
+
     previous = os.environ.get("RLPD_COMPILE_CACHE")
-    os.environ["RLPD_COMPILE_CACHE"] = str(tmp_path_factory.mktemp("xla_cache"))
+    os.environ["RLPD_COMPILE_CACHE"] = str(made_once(tmp_path_factory, "xla_cache", lambda path: None))
+    apply_compile_cache()
     yield
     if previous is None:
         os.environ.pop("RLPD_COMPILE_CACHE", None)
@@ -19,11 +64,9 @@ def _compile_cache(tmp_path_factory):
         os.environ["RLPD_COMPILE_CACHE"] = previous
 
 
-@pytest.fixture(scope="session")
-def _embedded_store(tmp_path_factory):
+def _generate_embedded(root: Path) -> None:
     from rlpd_cli.datagen import generate_dataset
 
-    root = tmp_path_factory.mktemp("minari_store")
     previous = os.environ.get("MINARI_DATASETS_PATH")
     os.environ["MINARI_DATASETS_PATH"] = str(root)
     try:
@@ -33,7 +76,12 @@ def _embedded_store(tmp_path_factory):
             os.environ.pop("MINARI_DATASETS_PATH", None)
         else:
             os.environ["MINARI_DATASETS_PATH"] = previous
-    return root
+
+
+@pytest.fixture(scope="session")
+def _embedded_store(tmp_path_factory):
+    """The store with pointmaze-umaze, generated once for all workers; tests only read it (see minari_store)."""
+    return made_once(tmp_path_factory, "minari_store", _generate_embedded)
 
 
 @pytest.fixture
@@ -41,6 +89,16 @@ def minari_store(_embedded_store, monkeypatch):
     """MINARI_DATASETS_PATH (inherited by worker subprocesses) pointing at a store with pointmaze-umaze."""
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(_embedded_store))
     return _embedded_store
+
+
+@pytest.fixture
+def own_minari_store(_embedded_store, tmp_path, monkeypatch):
+    """Like minari_store, but a private copy: for a test that writes datasets into it (the shared one is read by
+    other workers at the same time)."""
+    root = tmp_path / "minari"
+    shutil.copytree(_embedded_store, root, ignore=shutil.ignore_patterns(".rlpd-cache"))
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(root))
+    return root
 
 
 @pytest.fixture

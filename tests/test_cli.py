@@ -23,12 +23,12 @@ def test_tasks_lists_every_paper_task_with_local_availability(minari_store):
     assert "yes" not in next(ln for ln in result.stdout.splitlines() if "antmaze-umaze " in ln)
 
 
-def test_data_list_generate_and_offline_download(minari_store):
+def test_data_list_generate_and_offline_download(own_minari_store):
     listed = rlpd("data", "list", env={"COLUMNS": "250"})
     assert listed.returncode == 0 and "rlpd/pointmaze-umaze-diverse-v0" in listed.stdout
     generated = rlpd("data", "generate", "pointmaze-umaze-expert")
     assert generated.returncode == 0 and "rlpd/pointmaze-umaze-expert-v0" in generated.stdout
-    assert (minari_store / "rlpd" / "pointmaze-umaze-expert-v0" / "data" / "main_data.hdf5").exists()
+    assert (own_minari_store / "rlpd" / "pointmaze-umaze-expert-v0" / "data" / "main_data.hdf5").exists()
     download = rlpd("data", "download", "D4RL/antmaze/umaze-v1")
     assert download.returncode != 0 and "Traceback" not in download.stderr
     assert "D4RL/antmaze/umaze-v1" in download.stderr and "rlpd[download]" in download.stderr
