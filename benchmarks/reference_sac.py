@@ -1,6 +1,6 @@
 """A second, independent SAC, to tell a defect of ours from a property of the task.
 
-Our behaviour SAC (rlpd_cli.data.behaviour: the `sac` preset of rlpd_cli.agents) plateaus at a return of ~300-450
+Our behaviour SAC (rlpd_cli.datagen.behaviour: the `sac` preset of rlpd_cli.agents) plateaus at a return of ~300-450
 on Hopper-v5 (docs/results.md, section 6a). This script is the textbook recipe written from the SAC papers
 (Haarnoja et al. 2018, "Soft Actor-Critic Algorithms and Applications"), sharing no code with rlpd_cli: two
 Q networks and their Polyak targets, the actor on min(Q1, Q2), a learned log-alpha with target entropy -dim(A),

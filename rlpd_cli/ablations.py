@@ -27,8 +27,12 @@ class Factor:
     name: str
     description: str
     levels: dict[str, dict[str, Any]]
-    default_levels: tuple[str, ...]
     paper: str
+    default_levels: tuple[str, ...] = ()  # what `rlpd ablate` runs without --levels; () means every level
+
+    def __post_init__(self) -> None:
+        if not self.default_levels:
+            object.__setattr__(self, "default_levels", tuple(self.levels))
 
     @property
     def fields(self) -> frozenset[str]:
@@ -54,59 +58,36 @@ def _same_number(a: str, b: Any) -> bool:
         return False
 
 
+def _switch(name: str, description: str, field: str, on: Any, off: Any, paper: str) -> Factor:
+    """A factor with two levels, on and off, that sets one field."""
+    return Factor(name=name, description=description, levels={"on": {field: on}, "off": {field: off}}, paper=paper)
+
+
+def _sweep(name: str, description: str, field: str, values: tuple[Any, ...], paper: str) -> Factor:
+    """A factor that sets one field to each of `values` (labelled by the value)."""
+    return Factor(name=name, description=description, levels={str(v): {field: v} for v in values}, paper=paper)
+
+
 # Figure numbers follow the order of the figures in the paper (Ball et al., ICML 2023).
 _FACTORS = [
-    Factor(
-        name="layernorm",
-        description="LayerNorm in every critic hidden layer (design choice 2: bounds Q far from the data).",
-        levels={"on": {"critic_layer_norm": True}, "off": {"critic_layer_norm": False}},
-        default_levels=("on", "off"),
-        paper="Fig. 7 (also Figs. 2, 15, 18-19)",
-    ),
-    Factor(
-        name="cdq",
-        description="Clipped double Q: target is the min over a random subset of Z=2 critics (on) or Z=1 (off).",
-        levels={"on": {"num_min_qs": 2}, "off": {"num_min_qs": 1}},
-        default_levels=("on", "off"),
-        paper="Fig. 8",
-    ),
-    Factor(
-        name="entropy",
-        description="Entropy term -gamma * alpha * log pi(a'|s') in the TD backup.",
-        levels={"on": {"backup_entropy": True}, "off": {"backup_entropy": False}},
-        default_levels=("on", "off"),
-        paper="Fig. 8",
-    ),
-    Factor(
-        name="depth",
-        description="Hidden layers in the actor and critic MLPs.",
-        levels={"2": {"num_layers": 2}, "3": {"num_layers": 3}},
-        default_levels=("2", "3"),
-        paper="Fig. 8 (also Fig. 14)",
-    ),
+    _switch("layernorm", "LayerNorm in every critic hidden layer (design choice 2: bounds Q far from the data).",
+            "critic_layer_norm", True, False, "Fig. 7 (also Figs. 2, 15, 18-19)"),
+    _switch("cdq", "Clipped double Q: target is the min over a random subset of Z=2 critics (on) or Z=1 (off).",
+            "num_min_qs", 2, 1, "Fig. 8"),
+    _switch("entropy", "Entropy term -gamma * alpha * log pi(a'|s') in the TD backup.",
+            "backup_entropy", True, False, "Fig. 8"),
+    _sweep("depth", "Hidden layers in the actor and critic MLPs.", "num_layers", (2, 3), "Fig. 8 (also Fig. 14)"),
     Factor(
         name="sampling",
         description="Fraction of every batch drawn from the offline data (symmetric sampling; 0.5 is RLPD).",
         levels={label: {"buffer": "symmetric", "offline_ratio": float(label)}
                 for label in ("0", "0.25", "0.5", "0.75", "1.0")},
-        default_levels=("0", "0.25", "0.5", "0.75", "1.0"),
         paper="Fig. 12",
     ),
-    Factor(
-        # Z is left to the preset (1 or 2, both <= 2), so this factor does not also toggle CDQ.
-        name="ensemble",
-        description="Critic ensemble size E (design choice 3); Z stays the domain's.",
-        levels={"2": {"ensemble_size": 2}, "10": {"ensemble_size": 10}},
-        default_levels=("2", "10"),
-        paper="Fig. 8 (also Fig. 20)",
-    ),
-    Factor(
-        name="utd",
-        description="Critic gradient steps per environment step (G).",
-        levels={str(g): {"utd": g} for g in (1, 5, 10, 20)},
-        default_levels=("1", "5", "10", "20"),
-        paper="Figs. 6, 16",
-    ),
+    # Z is left to the preset (1 or 2, both <= 2), so this factor does not also toggle CDQ.
+    _sweep("ensemble", "Critic ensemble size E (design choice 3); Z stays the domain's.", "ensemble_size", (2, 10),
+           "Fig. 8 (also Fig. 20)"),
+    _sweep("utd", "Critic gradient steps per environment step (G).", "utd", (1, 5, 10, 20), "Figs. 6, 16"),
     Factor(
         # Sec. "Critic regularization": one regulariser per arm at the same UTD. Ensembling is RLPD's
         # (REDQ-style E=10); the other arms use the standard 2 critics plus their regulariser. Dropout is
@@ -120,14 +101,12 @@ _FACTORS = [
                         "critic_weight_decay": 0.0},
             "weight_decay": {"ensemble_size": 2, "critic_dropout": 0.0, "critic_weight_decay": 0.01},
         },
-        default_levels=("ensemble", "dropout", "weight_decay"),
         paper="Fig. 9",
     ),
     Factor(
         name="buffer",
         description="Symmetric sampling (50/50 batches) vs. offline data copied into the replay buffer (SACfD-style).",
         levels={"symmetric": {"buffer": "symmetric", "offline_ratio": 0.5}, "initialize": {"buffer": "initialize"}},
-        default_levels=("symmetric", "initialize"),
         paper="Figs. 10-11",
     ),
 ]

@@ -111,9 +111,7 @@ class LocomotionDataset:
     def name(self) -> str:
         return f"{self.body}-{self.level}-gen"
 
-    @property
-    def task(self) -> str:
-        return self.name
+    task = name  # the registered task that trains on it has the dataset's name
 
 
 DATASET_SIZE = 100_000  # transitions of random / medium / expert (D4RL: 1M; seconds to roll out here)
@@ -210,9 +208,7 @@ class PixelDataset:
     def name(self) -> str:
         return f"dmc-{self.env}-{self.level}-gen"
 
-    @property
-    def task(self) -> str:
-        return self.name
+    task = name  # the registered task that trains on it has the dataset's name
 
     def target(self, datasets_root: Path) -> Path:
         """The 64px folder in the store whose root is `datasets_root`."""
@@ -275,8 +271,8 @@ EMBEDDED: dict[str, EmbeddedDataset] = {d.dataset_id: d for d in (
 
 
 def all_embedded() -> dict[str, EmbeddedDataset | LocomotionDataset | PixelDataset]:
-    """EMBEDDED plus the D4RL-style locomotion datasets of the behaviour policies in place (behaviour.py) and
-    the V-D4RL-style pixel datasets of the shipped dm_control behaviour policies (pixel_behaviour.py)."""
+    """EMBEDDED plus the D4RL-style locomotion datasets of the behaviour policies in place (generated_datasets) and
+    the V-D4RL-style pixel datasets of the shipped dm_control behaviour policies (PixelDataset)."""
     return {**EMBEDDED, **generated_datasets(), **pixel_datasets()}
 
 
