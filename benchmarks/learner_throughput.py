@@ -46,6 +46,7 @@ import numpy as np  # noqa: E402
 
 from rlpd_cli.agents import create_agent, sac  # noqa: E402
 from rlpd_cli.agents.config import AgentConfig  # noqa: E402
+from tests.agent_util import make_batch  # noqa: E402
 
 # (obs_dim, act_dim, AgentConfig overrides). Paper Table 1 + Table 2; "sac" is the algo preset "sac".
 CONFIGS: dict[str, tuple[int, int, dict]] = {
@@ -132,24 +133,9 @@ def update_flops(config: AgentConfig, obs_dim: int, act_dim: int) -> float:
     return float(config.utd * per_critic_step + actor_step)
 
 
-def random_batch(config: AgentConfig, obs_dim: int, act_dim: int, seed: int) -> dict[str, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    u, b = config.utd, config.batch_size
-    if not isinstance(obs_dim, int):  # pixels: uint8 frames, as the sampler gives them
-        return {
-            "observations": rng.integers(0, 256, size=(u, b, *obs_dim), dtype=np.uint8),
-            "actions": rng.uniform(-1, 1, size=(u, b, act_dim)).astype(np.float32),
-            "rewards": rng.normal(size=(u, b)).astype(np.float32),
-            "masks": (rng.uniform(size=(u, b)) > 0.01).astype(np.float32),
-            "next_observations": rng.integers(0, 256, size=(u, b, *obs_dim), dtype=np.uint8),
-        }
-    return {
-        "observations": rng.normal(size=(u, b, obs_dim)).astype(np.float32),
-        "actions": rng.uniform(-1, 1, size=(u, b, act_dim)).astype(np.float32),
-        "rewards": rng.normal(size=(u, b)).astype(np.float32),
-        "masks": (rng.uniform(size=(u, b)) > 0.01).astype(np.float32),
-        "next_observations": rng.normal(size=(u, b, obs_dim)).astype(np.float32),
-    }
+def random_batch(config: AgentConfig, obs_dim: int | tuple[int, ...], act_dim: int, seed: int) -> dict[str, np.ndarray]:
+    """A random batch (pixels: uint8 frames, as the sampler gives them); every 100th column terminal."""
+    return make_batch(config, obs_dim, act_dim, seed=seed, terminal_every=100)
 
 
 def ceiling_fn():

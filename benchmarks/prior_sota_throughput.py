@@ -22,10 +22,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
-
 from rlpd_cli import agents  # noqa: E402
 from rlpd_cli.agents.config import resolve_agent  # noqa: E402
+from tests.agent_util import make_batch  # noqa: E402
 
 OBS, ACT = 8, 2  # PointMaze: observation 4 + achieved goal 2 + desired goal 2; 2 actions
 
@@ -34,16 +33,6 @@ def configs(hidden_dim: int, utd: int) -> dict[str, object]:
     base = {"hidden_dim": hidden_dim, "num_layers": 2, "ensemble_size": 10, "num_min_qs": 2, "utd": utd}
     return {"rlpd": resolve_agent([base]), "iql_finetune": resolve_agent([base], {"algo": "iql_finetune"}),
             "bc": resolve_agent([base], {"algo": "bc"})}
-
-
-def batch_for(config, seed: int) -> dict[str, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    u, b = config.utd, config.batch_size
-    return {"observations": rng.normal(size=(u, b, OBS)).astype(np.float32),
-            "actions": rng.uniform(-1, 1, size=(u, b, ACT)).astype(np.float32),
-            "rewards": rng.normal(size=(u, b)).astype(np.float32),
-            "masks": np.ones((u, b), np.float32),
-            "next_observations": rng.normal(size=(u, b, OBS)).astype(np.float32)}
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -58,7 +47,7 @@ def main(argv: list[str] | None = None) -> dict:
     learners, batches, times, compiles = {}, {}, {}, {}
     for name, config in configs(args.hidden_dim, args.utd).items():
         agent = agents.create_agent(config, OBS, ACT, seed=0)
-        batches[name] = batch_for(config, 0)
+        batches[name] = make_batch(config, OBS, ACT)
         start = time.perf_counter()
         agent, metrics = agents.update(agent, batches[name])
         float(next(iter(metrics.values())))

@@ -88,13 +88,13 @@ def acting_times(suite: str, variant: str, obs_dim: int, act_dim: int, calls: in
         np.asarray(agents.sample_actions(agent, obs)[1])
 
     def before_sample():
-        np.asarray(sac._sample(cfg, act_dim, params, agent.rng, jnp.asarray(obs, jnp.float32)[None])[1])
+        np.asarray(sac.acting.sample(cfg, act_dim, params, agent.rng, jnp.asarray(obs, jnp.float32)[None])[1])
 
     def now_eval():
         agents.eval_actions(agent, obs)
 
     def before_eval():
-        np.asarray(sac._mode(cfg, act_dim, params, jnp.asarray(obs, jnp.float32)[None]))
+        np.asarray(sac.acting.mode(cfg, act_dim, params, jnp.asarray(obs, jnp.float32)[None]))
 
     fns = {"sample_actions": now_sample, "sample_actions, device array first": before_sample,
            "eval_actions": now_eval, "eval_actions, device array first": before_eval}

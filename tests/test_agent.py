@@ -11,37 +11,30 @@ import numpy as np
 import optax
 import pytest
 
+from rlpd_cli import results
 from rlpd_cli.agents import (
     CheckpointError,
     create_agent,
     eval_actions,
+    family,
+    kit,
     load_agent,
     sac,
     sample_actions,
     save_agent,
+    train_metrics,
     update,
 )
-from rlpd_cli.agents.config import AgentConfig
+from rlpd_cli.agents.config import AgentConfig, resolve_agent
+from rlpd_cli.agents.learners import LEARNERS
 from rlpd_cli.agents.networks import Critic, sample_tanh_normal
+from tests import agent_util
 
 OBS, ACT = 3, 2
 # tau 0.5 so that one vs three Polyak steps differ visibly; utd 3 so that the scan has several steps.
 TINY = AgentConfig(ensemble_size=4, num_min_qs=2, utd=3, num_layers=2, hidden_dim=16, batch_size=8, tau=0.5,
                    init_temperature=0.1)
-
-
-def make_batch(config: AgentConfig, seed: int = 0, terminal_every: int = 4) -> dict[str, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    u, b = config.utd, config.batch_size
-    masks = np.ones((u, b), np.float32)
-    masks[:, ::terminal_every] = 0.0
-    return {
-        "observations": rng.normal(size=(u, b, OBS)).astype(np.float32),
-        "actions": rng.uniform(-1, 1, size=(u, b, ACT)).astype(np.float32),
-        "rewards": rng.normal(size=(u, b)).astype(np.float32),
-        "masks": masks,
-        "next_observations": rng.normal(size=(u, b, OBS)).astype(np.float32),
-    }
+make_batch = functools.partial(agent_util.make_batch, obs_dim=OBS, act_dim=ACT, terminal_every=4)
 
 
 def as_numpy(tree):
@@ -390,3 +383,35 @@ def test_metrics_split_q_by_batch_half_and_report_action_saturation():
     assert {"q_mean_online", "q_max_online", "q_mean_offline", "q_max_offline"} <= set(metrics)
     assert float(metrics["q_max_online"]) <= float(metrics["q_max"]) + 1e-6
     assert 0.0 <= float(metrics["action_saturation"]) <= 1.0
+
+
+# --------------------------------------------------------------------------------------------------------
+# The kit: every learner meets one contract, and train.csv's header comes from the learner
+# --------------------------------------------------------------------------------------------------------
+
+# hidden 8: configs no other test compiles, so the compile-count tests elsewhere see their own first compile
+LEARNER_CONFIGS = {"sac": TINY.model_copy(update={"hidden_dim": 8}),
+                   **{algo: resolve_agent([{"hidden_dim": 8, "batch_size": 8, "utd": 2}], {"algo": algo})
+                      for algo in LEARNERS}}
+
+
+@pytest.mark.parametrize("name", list(LEARNER_CONFIGS))
+def test_every_learner_meets_the_kit_contract_and_declares_what_train_csv_keeps(name):
+    config = LEARNER_CONFIGS[name]
+    module = family(config)
+    assert isinstance(module, kit.Learner)
+    agent = create_agent(config, OBS, ACT, seed=0)
+    assert {"actor", "rng", "step"} <= set(vars(agent)) and agent.config is config
+    agent, metrics = update(agent, make_batch(config))
+    assert set(module.TRAIN_METRICS) <= set(metrics)
+    agent, action = sample_actions(agent, np.ones(OBS, np.float32))
+    assert action.shape == (ACT,) and eval_actions(agent, np.ones((5, OBS), np.float32)).shape == (5, ACT)
+    # today's learners write today's header, the same for every algo (old and new run dirs read alike)
+    assert results.train_columns(train_metrics(config)) == results.TRAIN_COLUMNS
+
+
+def test_the_frozen_train_header_is_the_loops_columns_and_the_learners_metrics():
+    declared = set(results.TRAIN_LOOP_COLUMNS).union(*(family(c).TRAIN_METRICS for c in LEARNER_CONFIGS.values()))
+    assert set(results.TRAIN_COLUMNS) == declared and len(results.TRAIN_COLUMNS) == len(declared)
+    # a later learner's own metric gets a column after them
+    assert results.train_columns(("actor_loss", "cql_gap")) == [*results.TRAIN_COLUMNS, "cql_gap"]

@@ -11,6 +11,7 @@ import pytest
 from rlpd_cli.data import MixedSampler
 from rlpd_cli.data.pixels import PixelOfflineData, PixelReplayBuffer, stack_frames
 from rlpd_cli.errors import DatasetError
+from tests.agent_util import make_batch
 
 
 def write_vd4rl_episode(folder: Path, length: int, act_dim: int, first_id: int, size: int = 8,
@@ -355,13 +356,8 @@ def _pixel_config(**kw):
                                  backup_entropy=False), **kw})
 
 
-def _pixel_batch(cfg, size=32, act_dim=2, seed=0):
-    rng = np.random.default_rng(seed)
-    u, b = cfg.utd, cfg.batch_size
-    return {"observations": rng.integers(0, 256, (u, b, size, size, 9), dtype=np.uint8),
-            "actions": rng.uniform(-1, 1, (u, b, act_dim)).astype(np.float32),
-            "rewards": rng.normal(size=(u, b)).astype(np.float32), "masks": np.ones((u, b), np.float32),
-            "next_observations": rng.integers(0, 256, (u, b, size, size, 9), dtype=np.uint8)}
+def _pixel_batch(cfg):
+    return make_batch(cfg, (32, 32, 9), 2)
 
 
 @pytest.mark.parametrize("shape", [(3, 32, 32, 9), (2, 35, 36, 3), (2, 64, 64, 9)])

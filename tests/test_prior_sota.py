@@ -3,6 +3,7 @@ resume in either phase, BC on a real generated dataset, run-id stability, and th
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
@@ -22,6 +23,7 @@ from rlpd_cli.report.curves import first_step_reaching, task_curve
 from rlpd_cli.report.synthetic import write_run
 from rlpd_cli.results import RunDir
 from rlpd_cli.specs import Budget, RunSpec, TaskEntry, load_suite
+from tests import agent_util
 from tests.train_util import run_to_end
 
 OBS, ACT = 3, 2
@@ -29,14 +31,7 @@ TINY_IQL = resolve_agent([{"hidden_dim": 16, "batch_size": 8, "utd": 2}], {"algo
 TINY_BC = resolve_agent([{"hidden_dim": 16, "batch_size": 8, "utd": 2}], {"algo": "bc"})
 
 
-def make_batch(config: AgentConfig, seed: int = 0) -> dict[str, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    u, b = config.utd, config.batch_size
-    return {"observations": rng.normal(size=(u, b, OBS)).astype(np.float32),
-            "actions": rng.uniform(-1, 1, size=(u, b, ACT)).astype(np.float32),
-            "rewards": rng.normal(size=(u, b)).astype(np.float32),
-            "masks": np.ones((u, b), np.float32),
-            "next_observations": rng.normal(size=(u, b, OBS)).astype(np.float32)}
+make_batch = functools.partial(agent_util.make_batch, obs_dim=OBS, act_dim=ACT)
 
 
 # --------------------------------------------------------------------------------------------------------

@@ -1,0 +1,33 @@
+"""Random training batches for the learners (rlpd_cli/batch.py's keys), shared by the tests and benchmarks."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rlpd_cli.agents.config import AgentConfig
+from rlpd_cli.batch import BATCH_KEYS
+
+
+def make_batch(config: AgentConfig, obs_dim: int | tuple[int, ...], act_dim: int, seed: int = 0,
+               terminal_every: int = 0) -> dict[str, np.ndarray]:
+    """A [utd, batch_size, ...] batch: N(0, 1) float32 state observations (int obs_dim) or uint8 frames (an
+    (H, W, C) obs_dim), U(-1, 1) actions, N(0, 1) rewards; masks 1, but 0 in every `terminal_every`-th column
+    when it is set. The draws come in key order, so a seed gives the same batch as the builders it replaces."""
+    rng = np.random.default_rng(seed)
+    u, b = config.utd, config.batch_size
+
+    def observations() -> np.ndarray:
+        if isinstance(obs_dim, int):
+            return rng.normal(size=(u, b, obs_dim)).astype(np.float32)
+        return rng.integers(0, 256, (u, b, *obs_dim), dtype=np.uint8)
+
+    masks = np.ones((u, b), np.float32)
+    if terminal_every:
+        masks[:, ::terminal_every] = 0.0
+    batch = {"observations": observations(),
+             "actions": rng.uniform(-1, 1, size=(u, b, act_dim)).astype(np.float32),
+             "rewards": rng.normal(size=(u, b)).astype(np.float32),
+             "masks": masks,
+             "next_observations": observations()}
+    assert tuple(batch) == BATCH_KEYS
+    return batch
