@@ -54,6 +54,7 @@ from rlpd_cli.agents.config import AgentConfig, resolve_agent
 from rlpd_cli.checkpointing import Checkpoint, LoopState, check_finite
 from rlpd_cli.data.buffer import MixedSampler, ReplayBuffer
 from rlpd_cli.data.catalogue import BODIES, HORIZON, policy_path, record_path, replay_path, resolve_body
+from rlpd_cli.envs import rollout as engine
 from rlpd_cli.errors import DatasetError
 from rlpd_cli.specs import with_legacy_values
 
@@ -351,93 +352,32 @@ def load_params(path: Path) -> tuple[Any, Any, int, int]:
 def rollout(env_id: str, act: Callable[[np.ndarray, np.ndarray], np.ndarray] | None, act_dim: int, *,
             episodes: int | None = None, transitions: int | None = None, seed: int = 0, width: int = 8,
             envs: list | None = None, progress: Callable[[int, int], None] | None = None) -> list[dict]:
-    """Stochastic episodes of `act` (None: uniform actions) in lockstep envs.
+    """Stochastic episodes of `act` (None: uniform actions) on the rollout engine (`rlpd_cli.envs.rollout`).
 
-    Exactly one of `episodes` / `transitions` bounds the output; with `transitions` the last episode is cut
-    at the budget and marked truncated. Episode k is a function of (seed, k) alone (see the module doc).
-    Each episode: observations [T+1, d], actions [T, a], rewards, terminations, truncations [T], seed.
+    `act(obs [n, d], eps [n, a])` gets each live episode's standard-normal noise from its own generator, so
+    episode k is a function of (seed, k) alone (see the module doc). Exactly one of `episodes` / `transitions`
+    bounds the output (with `transitions` the last episode is cut there, marked truncated). Each episode:
+    observations [T+1, d], actions [T, a], rewards, terminations, truncations [T], seed.
     """
-    if (episodes is None) == (transitions is None):
-        raise ValueError("give exactly one of episodes / transitions")
+
+    def policy(live: list) -> np.ndarray:
+        if act is None:
+            return np.stack([ep.rng.uniform(-1.0, 1.0, act_dim) for ep in live]).astype(np.float32)
+        noise = np.stack([ep.rng.standard_normal(act_dim) for ep in live])
+        return np.asarray(act(engine.stacked_obs(live), noise), np.float32)
+
     own = envs is None
     envs = envs if envs is not None else [make_env(env_id) for _ in range(width)]
-    done: dict[int, dict] = {}
-    live: dict[int, dict] = {}  # slot -> episode in progress
-    next_k = 0
-    total = episodes if episodes is not None else transitions
-
-    def finished_steps() -> int:
-        return sum(len(e["rewards"]) for e in done.values())
-
-    def need_more() -> bool:
-        if episodes is not None:
-            return next_k < episodes
-        # Live episodes only grow, so once done + live steps reach the budget, episodes 0..next_k-1 cover it.
-        return finished_steps() + sum(len(e["rewards"]) for e in live.values()) < transitions
-
-    def start(slot: int) -> None:
-        nonlocal next_k
-        k = next_k
-        next_k += 1
-        reset_seed = seed * 1_000_003 + k
-        obs, _ = envs[slot].reset(seed=reset_seed)
-        live[slot] = {"k": k, "seed": reset_seed, "rng": np.random.default_rng([seed, k]), "obs": [obs],
-                      "actions": [], "rewards": [], "terminations": [], "truncations": []}
-
-    for slot in range(len(envs)):
-        if need_more():
-            start(slot)
-    while live:
-        slots = sorted(live)
-        noise = np.stack([live[s]["rng"].standard_normal(act_dim) if act is not None
-                          else live[s]["rng"].uniform(-1.0, 1.0, act_dim) for s in slots])
-        if act is None:
-            actions = noise.astype(np.float32)
-        else:
-            obs = np.stack([live[s]["obs"][-1] for s in slots]).astype(np.float32)
-            actions = np.asarray(act(obs, noise), np.float32)
-        for slot, action in zip(slots, actions, strict=True):
-            ep = live[slot]
-            obs, reward, terminated, truncated, _ = envs[slot].step(action)
-            ep["obs"].append(obs)
-            ep["actions"].append(action)
-            ep["rewards"].append(float(reward))
-            ep["terminations"].append(bool(terminated))
-            ep["truncations"].append(bool(truncated))
-            if terminated or truncated:
-                del live[slot]
-                done[ep["k"]] = ep
-                if progress is not None:
-                    progress(min(finished_steps(), total) if transitions else len(done), total)
-                if need_more():
-                    start(slot)
-    if own:
-        for env in envs:
-            env.close()
-    out, steps = [], 0
-    for k in sorted(done):
-        ep = done[k]
-        if episodes is not None and k >= episodes:
-            break
-        T = len(ep["rewards"])
-        if transitions is not None:
-            if steps >= transitions:
-                break
-            T = min(T, transitions - steps)
-        cut = T < len(ep["rewards"])
-        episode = {
-            "seed": ep["seed"],
-            "observations": np.asarray(ep["obs"][: T + 1], np.float32),
-            "actions": np.asarray(ep["actions"][:T], np.float32),
-            "rewards": np.asarray(ep["rewards"][:T], np.float64),
-            "terminations": np.asarray(ep["terminations"][:T], bool),
-            "truncations": np.asarray(ep["truncations"][:T], bool),
-        }
-        if cut:
-            episode["truncations"][-1] = True
-        out.append(episode)
-        steps += T
-    return out
+    try:
+        done = engine.rollout(envs, policy, seed=seed, episodes=episodes, transitions=transitions, progress=progress)
+    finally:
+        if own:
+            for env in envs:
+                env.close()
+    return [{"seed": ep.seed, "observations": np.asarray(ep.observations, np.float32),
+             "actions": np.asarray(ep.actions, np.float32), "rewards": np.asarray(ep.rewards, np.float64),
+             "terminations": np.asarray(ep.terminations, bool), "truncations": np.asarray(ep.truncations, bool)}
+            for ep in done]
 
 
 def _cpu_name() -> str:

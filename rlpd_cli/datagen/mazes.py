@@ -13,8 +13,8 @@ Two kinds, both in `continuing_task=False` envs (the episode terminates at the g
 online and evaluation envs):
 - diverse (D4RL maze2d-style broad data): many episodes from a random start cell to a random goal cell;
 - expert (narrow data): a few episodes from the fixed evaluation start to the fixed evaluation goal.
-Everything is deterministic for a seed: episode k resets with seed `seed + k` and draws its cells and
-action noise from `default_rng([seed, k])`.
+Everything is deterministic for a seed: episode k resets with seed `seed * 1_000_003 + k` and draws its
+cells and action noise from `default_rng([seed, k])` (the rollout engine's rule, `rlpd_cli.envs.rollout`).
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ import numpy as np
 
 from rlpd_cli.data.catalogue import POINTMAZE_ENV_IDS, POINTMAZE_HORIZONS, EmbeddedDataset, eval_env_kwargs, plain_map
 from rlpd_cli.envs.mazes import POINTMAZE_EVAL_MAPS, G, R
+from rlpd_cli.envs.rollout import rollout
 
 
 class MazeExpert:
@@ -78,66 +79,42 @@ def _free_cells(maze_map: list[list]) -> list[tuple[int, int]]:
 
 
 def rollout_episodes(spec: EmbeddedDataset, progress: Callable[[int, int], None] | None = None):
-    """Run the expert; returns (list of minari EpisodeBuffer, number of successful episodes)."""
+    """Run the expert on the rollout engine (one env); returns (list of minari EpisodeBuffer, successes)."""
     from minari.data_collector import EpisodeBuffer
 
     from rlpd_cli.envs.wrappers import make_quiet
 
-    horizon = POINTMAZE_HORIZONS[spec.maze]
     eval_map = POINTMAZE_EVAL_MAPS[spec.maze]
     env = make_quiet(POINTMAZE_ENV_IDS[spec.maze], maze_map=plain_map(eval_map), continuing_task=False,
-                     reset_target=False, max_episode_steps=horizon)
+                     reset_target=False, max_episode_steps=POINTMAZE_HORIZONS[spec.maze])
     expert = MazeExpert(env.unwrapped.maze)
     cells = _free_cells(eval_map)
     start_cell = next((i, j) for i, row in enumerate(eval_map) for j, c in enumerate(row) if c == R)
     goal_cell = next((i, j) for i, row in enumerate(eval_map) for j, c in enumerate(row) if c == G)
-    episodes, steps, k = [], 0, 0
-    total = spec.size
-    while (steps < spec.size) if spec.kind == "diverse" else (k < spec.size):
-        rng = np.random.default_rng([spec.seed, k])
+
+    def options(rng: np.random.Generator) -> dict:
         if spec.kind == "diverse":
             a, b = rng.choice(len(cells), size=2, replace=False)
-            options = {"reset_cell": np.array(cells[a]), "goal_cell": np.array(cells[b])}
-        else:
-            options = {"reset_cell": np.array(start_cell), "goal_cell": np.array(goal_cell)}
-        obs, info = env.reset(seed=spec.seed * 1_000_003 + k, options=options)
-        keys = ("observation", "achieved_goal", "desired_goal")
-        obs_lists = {key: [obs[key]] for key in keys}
-        actions, rewards, terms, truncs, succ = [], [], [], [], [bool(info["success"])]
-        while True:
-            action = expert(obs) + spec.noise * rng.standard_normal(2)
-            action = np.clip(action, -1.0, 1.0).astype(np.float32)
-            obs, reward, terminated, truncated, info = env.step(action)
-            for key in keys:
-                obs_lists[key].append(obs[key])
-            actions.append(action)
-            rewards.append(float(reward))
-            terms.append(bool(terminated))
-            truncs.append(bool(truncated))
-            succ.append(bool(info["success"]))
-            if terminated or truncated:
-                break
-        if spec.kind == "diverse" and steps + len(rewards) > spec.size:
-            # Cut the last episode at the budget: a time-limit-style truncation, not a terminal.
-            cut = spec.size - steps
-            obs_lists = {key: v[:cut + 1] for key, v in obs_lists.items()}
-            actions, rewards, terms, truncs = actions[:cut], rewards[:cut], terms[:cut], truncs[:cut]
-            succ = succ[:cut + 1]
-            if terms and not terms[-1]:
-                truncs[-1] = True
-        if not rewards:
-            break
-        episodes.append(EpisodeBuffer(
-            id=k, seed=spec.seed * 1_000_003 + k,
-            observations={key: np.asarray(v, np.float64) for key, v in obs_lists.items()},
-            actions=np.asarray(actions, np.float32), rewards=rewards, terminations=terms, truncations=truncs,
-            infos={"success": np.asarray(succ, bool)},
-        ))
-        steps += len(rewards)
-        k += 1
-        if progress is not None:
-            progress(steps if spec.kind == "diverse" else k, total)
-    env.close()
+            return {"reset_cell": np.array(cells[a]), "goal_cell": np.array(cells[b])}
+        return {"reset_cell": np.array(start_cell), "goal_cell": np.array(goal_cell)}
+
+    def act(live: list) -> np.ndarray:
+        return np.stack([np.clip(expert(ep.obs) + spec.noise * ep.rng.standard_normal(2), -1.0, 1.0)
+                         for ep in live]).astype(np.float32)
+
+    # diverse: a transitions budget (the last episode cut there, truncated); expert: a number of episodes
+    budget = {"transitions": spec.size} if spec.kind == "diverse" else {"episodes": spec.size}
+    try:
+        done = rollout([env], act, seed=spec.seed, reset_options=options, progress=progress, **budget)
+    finally:
+        env.close()
+    keys = ("observation", "achieved_goal", "desired_goal")
+    episodes = [EpisodeBuffer(
+        id=ep.k, seed=ep.seed,
+        observations={key: np.asarray([o[key] for o in ep.observations], np.float64) for key in keys},
+        actions=np.asarray(ep.actions, np.float32), rewards=ep.rewards, terminations=ep.terminations,
+        truncations=ep.truncations, infos={"success": np.asarray(ep.successes, bool)},
+    ) for ep in done]
     return episodes, sum(int(ep.terminations[-1]) for ep in episodes)
 
 

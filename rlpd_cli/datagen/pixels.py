@@ -19,7 +19,7 @@ action repeat 2. We do the same for one cheap task, with the behaviour.py pipeli
 - the files are the real 64px layout `<datasets root>/rlpd-vd4rl/main/<domain_task>/<level>/64px/*.npz`
   (vd4rl.py reads them, and `rlpd data import` takes the folder like V-D4RL's), one episode per file named
   `<YYYYmmddTHHMMSS>-<uuid4 hex>-<rows>.npz`. Same seed -> the same bytes: episode k resets with seed
-  `seed * 1_000_003 + k` and draws its noise from `default_rng([seed, k])` (behaviour.rollout), its name's
+  `seed * 1_000_003 + k` and draws its noise from `default_rng([seed, k])` (envs/rollout.py), its name's
   time stamp is a fixed epoch + k seconds and its uuid comes from `default_rng([seed, k, 1])`, and the zip
   entries carry a fixed date (np.savez_compressed would stamp the current time).
 
@@ -43,6 +43,7 @@ from rlpd_cli.data.catalogue import PIXEL_BODIES, PIXEL_LEVELS, PixelDataset, po
 from rlpd_cli.data.store import datasets_root, resolve
 from rlpd_cli.data.vd4rl import episode_files
 from rlpd_cli.datagen.behaviour import NumpyActor, load_params, rollout
+from rlpd_cli.envs.rollout import RESET_SEED_STRIDE
 from rlpd_cli.errors import DatasetError
 
 
@@ -98,7 +99,7 @@ def write_pixels(spec: PixelDataset, progress: Callable[[int, int], None] | None
     tmp = folder.with_name(folder.name + ".part")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    base = spec.seed * 1_000_003  # behaviour.rollout's reset seed of episode k is base + k
+    base = spec.seed * RESET_SEED_STRIDE  # the rollout engine resets episode k with seed base + k
 
     def save(reset_seed: int | None, rows: dict[str, np.ndarray]) -> None:
         k = int(reset_seed) - base

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from rlpd_cli.envs.rollout import rollout, stacked_obs
 from rlpd_cli.errors import DatasetError
 
 Policy = Callable[[np.ndarray], np.ndarray]
@@ -238,28 +239,28 @@ class Task:
         success_rate (0-1, NaN where undefined), episode_length (mean), and for binary Adroit d4rl_score.
         Deterministic for a seed and a deterministic policy. The envs are cached on the Task.
         """
-        from rlpd_cli.envs.evaluation import run_episodes
-
         envs = self._cache.setdefault("eval_envs", [])
         want = max(1, min(num_envs, episodes))
         while len(envs) < want:
             envs.append(self.make_env(len(envs), eval=True))
-        stats = run_episodes(envs[:want], policy, episodes, seed)
-        mean_return = float(stats.returns.mean())
+        done = rollout(envs[:want], lambda live: policy(stacked_obs(live)), seed=seed, episodes=episodes,
+                       record=False)
+        mean_return = float(np.mean([ep.ret for ep in done]))
+        successes = np.array([ep.success for ep in done], bool)
         out = {
             "episode_return": mean_return,
             "normalized_score": self.normalize(mean_return) if self.score == "return" else math.nan,
-            "success_rate": float(stats.successes.mean()) if stats.has_success else math.nan,
-            "episode_length": float(stats.lengths.mean()),
+            "success_rate": float(successes.mean()) if any(ep.has_success for ep in done) else math.nan,
+            "episode_length": float(np.mean([ep.length for ep in done])),
         }
         if self.score == "success":
-            out["normalized_score"] = 100.0 * float(stats.successes.mean())
+            out["normalized_score"] = 100.0 * float(successes.mean())
         elif self.score == "binary":
             # Return of the 0/1 success reward = solved steps; = (binary return + H) / H of success - 1.
             out["normalized_score"] = 100.0 * mean_return / self.horizon
             if self.d4rl_ref is not None:
                 lo, hi = self.d4rl_ref
-                out["d4rl_score"] = 100.0 * (float(np.nanmean(stats.dense_returns)) - lo) / (hi - lo)
+                out["d4rl_score"] = 100.0 * (float(np.nanmean([ep.dense for ep in done])) - lo) / (hi - lo)
         return out
 
     def normalize(self, episode_return: float) -> float:
