@@ -1,6 +1,11 @@
-"""The online loop: act, step, store, update (UTD), evaluate, log, checkpoint, resume.
+"""The one training loop: act, step, store, update (UTD), evaluate, log, checkpoint, resume.
 
-This is where the runner (RunSpec, run directory) meets the learner (agents) and the task (envs, data).
+This is where the runner (RunSpec, run directory) meets the learner (agents) and the task (tasks, data).
+`Loop.run(phase)` is the loop; a `Phase` says what a step does (an env step or not, warm-up, UTD) and when
+the one log / eval / checkpoint / status step acts; a client (`RunLoop` for `run`, the behaviour-policy
+training of `rlpd_cli.datagen.behaviour`) overrides the hooks for what differs: how it acts and stores,
+where it logs and evaluates, what a checkpoint holds besides the agent, buffer and RNG.
+
 Algorithm 1 of the paper, with the batch composition decided by the sampler:
 
     for t = 1..T:  a ~ π(s) (uniform before start_training);  store (s, a, r̃, mask, s') in R
@@ -20,10 +25,12 @@ import os
 import resource
 import threading
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from rlpd_cli import agents
 from rlpd_cli.checkpointing import Checkpoint, LoopState, check_finite
 from rlpd_cli.results import RunDir
 from rlpd_cli.specs import RunSpec
@@ -42,182 +49,284 @@ def request_stop(signum: int | None = None, frame: object = None) -> None:
 
 
 def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
-    """Train one run to completion (or resume it). Raises Diverged / KeyboardInterrupt / any error."""
+    """Train one run to completion (or resume it). Raises Diverged / KeyboardInterrupt / any error.
+
+    Two phases of the one loop (`Loop.run`): offline pre-training for the algorithms that pre-train, then
+    the online steps (for offline-only algorithms, gradient steps with no env).
+    """
     import jax
 
-    from rlpd_cli import agents
-    from rlpd_cli.data import MixedSampler
-    from rlpd_cli.data.pixels import replay_buffer_for
     from rlpd_cli.tasks.registry import get_task
-    from rlpd_cli.tracking import open_sink, warn
+    from rlpd_cli.tracking import open_sink
 
     cfg, budget = spec.agent, spec.budget
     task = get_task(spec.task)
     sink = open_sink(spec, run_dir, task)  # trackers + videos (sets MUJOCO_GL before MuJoCo loads)
-    offline = None
-    if cfg.uses_offline_data:
-        offline = task.load_dataset()  # made local before the run starts (worker.py: datagen.ensure_dataset)
-    env = task.make_env(spec.seed)
-    act_dim = task.act_dim
-
-    reward_factor = 1.0
-    if cfg.reward_return_scale and offline is not None:
-        reward_factor = return_range_factor(offline.episode_returns())
-        offline = offline.with_reward_scale(reward_factor)
+    loop = RunLoop(spec, run_dir, task, sink)
+    state = loop.state
     pre_total = budget.pretrain_steps if cfg.pretrains else 0
-    online_capacity = 0 if cfg.offline_only else budget.steps
-    # IQL fine-tuning acts with its pre-trained policy and updates from the first env step (official recipe).
-    warmup = 0 if cfg.pretrains or cfg.offline_only else budget.start_training
-    capacity = online_capacity + (offline.size if offline is not None and cfg.buffer == "initialize" else 0)
-    # pixel tasks: frames stored once, and the agent gets the (H, W, 3·S) observation shape
-    buffer, obs_dim = replay_buffer_for(task, act_dim, capacity, offline if cfg.buffer == "initialize" else None)
-    agent = agents.create_agent(cfg, obs_dim, act_dim, spec.seed)
-    rng = np.random.default_rng(spec.seed)
-    state = LoopState()
-
-    ckpt = Checkpoint(run_dir.checkpoint_dir)
-    restored = ckpt.load_latest(agent, buffer, warn=lambda note: warn(run_dir, note))  # worker.log + status
-    if restored is not None:
-        agent, buffer, rng, state = restored
-    elif cfg.buffer == "initialize" and offline is not None:
-        buffer.extend(offline)  # SACfD: offline data lives in the replay buffer, sampled uniformly
-    # Rows logged after the restored step (or by a start that left no checkpoint) will be produced again;
-    # during pre-training the logged step is pretrain_step - pretrain_steps (negative).
-    if restored is None:
-        logged = -pre_total - 1
-    else:
-        logged = state.step if state.pretrain_step >= pre_total else state.pretrain_step - pre_total
-    run_dir.eval_log().truncate_after(logged)
-    run_dir.train_log().truncate_after(logged)
-
-    sampler = MixedSampler(buffer, offline if cfg.buffer == "symmetric" else None,
-                           cfg.batch_size, cfg.offline_batch_size)
-    eval_log, train_log = run_dir.eval_log(), run_dir.train_log(agents.train_metrics(cfg))
-
-    def evaluate(step: int) -> None:
-        result = task.evaluate(lambda o: agents.eval_actions(agent, o), budget.eval_episodes,
-                               seed=10_000 + spec.seed)
-        state.last_score = float(result["normalized_score"])
-        row = {"step": step, **result, "wall_time_s": wall_before + elapsed(), "env_steps_per_s": speed.rate()}
-        eval_log.append(row)
-        speed.pause(sink.eval(row, lambda o: agents.eval_actions(agent, o)))  # video time stays out of steps/s
-        if not math.isfinite(state.last_score):
-            state.last_score = None
-
-    started = time.perf_counter()
-    wall_before = state.wall_time_s
-
-    def elapsed() -> float:
-        return time.perf_counter() - started
-
-    speed = Rate()
-
-    def pretrain(state: LoopState, total: int) -> None:
-        """Gradient steps on the replay buffer while it holds the offline data only; logged at step − total."""
-        nonlocal agent
-        every = budget.pretrain_eval_every or budget.eval_every
-        if state.pretrain_step == 0 and not eval_log.has_step(-total):  # see the step-0 evaluation below
-            evaluate(-total)
-        last = 0.0
-        try:
-            while state.pretrain_step < total:
-                if _stop_requested.is_set():
-                    raise KeyboardInterrupt("stop requested")
-                state.pretrain_step += 1
-                logged = state.pretrain_step - total
-                agent, metrics = agents.update(agent, sampler.sample(rng, cfg.utd))
-                check_finite(metrics, logged)
-                speed.tick()
-                if state.pretrain_step % budget.log_every == 0:
-                    row = {"step": logged, **{k: float(v) for k, v in metrics.items()}, "steps_per_s": speed.rate(),
-                           "wall_time_s": wall_before + elapsed(), "peak_rss_mb": peak_rss_mb()}
-                    train_log.append(row)
-                    sink.train(row)
-                if state.pretrain_step % every == 0 and logged < 0:  # step 0 is the online phase's first eval
-                    state.wall_time_s = wall_before + elapsed()
-                    evaluate(logged)
-                if state.pretrain_step % budget.checkpoint_every == 0 and logged < 0:
-                    state.wall_time_s = wall_before + elapsed()
-                    ckpt.save(agent, buffer, rng, state)
-                now = time.perf_counter()
-                if now - last > STATUS_EVERY_S:
-                    last = now
-                    run_dir.update_status(step=logged, total_steps=budget.steps, phase="pretrain",
-                                          steps_per_s=speed.rate(), latest_score=state.last_score,
-                                          wall_time_s=wall_before + elapsed(), peak_rss_mb=peak_rss_mb())
-        except KeyboardInterrupt:
-            state.wall_time_s = wall_before + elapsed()
-            ckpt.save(agent, buffer, rng, state)
-            raise
-        speed.times.clear()  # the online rate (env steps/s) starts afresh
-        run_dir.update_status(phase="online")
-
+    online = Phase(budget.steps, env=loop.env, utd=cfg.utd, log_every=budget.log_every,
+                   eval_every=budget.eval_every, checkpoint_every=budget.checkpoint_every,
+                   # IQL fine-tuning acts with its pre-trained policy and updates from the first env step
+                   # (official recipe); offline-only algorithms update from the first step too.
+                   warmup=0 if cfg.pretrains or cfg.offline_only else budget.start_training)
     run_dir.update_status(state="running", step=state.step, total_steps=budget.steps, pid=os.getpid(),
                           started_at=time.time(), run_id=spec.run_id, device=str(jax.devices()[0]))
-    if pre_total and state.pretrain_step < pre_total:
-        pretrain(state, pre_total)
-    # A stop requested during this first evaluation lands at the top of the loop, before step 1: the
-    # checkpoint then holds step 0 and its evaluation is already logged, so a resume must not log it again.
-    if state.step == 0 and not eval_log.has_step(0):
-        evaluate(0)
-
-    obs, _ = env.reset(seed=spec.seed + 1_000 * state.episodes)
-    metrics: dict[str, Any] = {}
-    episodes = OnlineEpisodes()
-    last_status = 0.0
     try:
-        while state.step < budget.steps:
-            if _stop_requested.is_set():
-                raise KeyboardInterrupt("stop requested")
-            state.step += 1
-            step = state.step
-            if not cfg.offline_only:
-                if step <= warmup:
-                    action = rng.uniform(-1.0, 1.0, size=act_dim).astype(np.float32)
-                else:
-                    agent, action = agents.sample_actions(agent, obs)
-                next_obs, reward, terminated, truncated, info = env.step(action)
-                episodes.step(float(reward), info)
-                # Bootstrap through time limits: mask is 0 only on a true termination.
-                buffer.insert(obs, action, task.train_reward(np.float32(reward)) * np.float32(reward_factor),
-                              0.0 if terminated else 1.0, next_obs)
-                obs = next_obs
-                if terminated or truncated:
-                    episodes.end()
-                    state.episodes += 1
-                    obs, _ = env.reset(seed=spec.seed + 1_000 * state.episodes)
-
-            if step > warmup:
-                agent, metrics = agents.update(agent, sampler.sample(rng, cfg.utd))
-                check_finite(metrics, step)
-            speed.tick()
-
-            if step % budget.log_every == 0 and metrics:
-                row = {"step": step, **{k: float(v) for k, v in metrics.items()}, **episodes.flush(),
-                       "steps_per_s": speed.rate(), "wall_time_s": wall_before + elapsed(), "peak_rss_mb": peak_rss_mb()}
-                train_log.append(row)
-                sink.train(row)
-            if step % budget.eval_every == 0 or step == budget.steps:
-                state.wall_time_s = wall_before + elapsed()
-                evaluate(step)
-            if step % budget.checkpoint_every == 0 and step < budget.steps:
-                state.wall_time_s = wall_before + elapsed()
-                ckpt.save(agent, buffer, rng, state)
-            now = time.perf_counter()
-            if now - last_status > STATUS_EVERY_S:
-                last_status = now
-                _status(run_dir, state, budget.steps, speed.rate())
-    except KeyboardInterrupt:
-        # Ctrl-C / SIGTERM: keep what was learned so the same command resumes from here.
-        state.wall_time_s = wall_before + elapsed()
-        ckpt.save(agent, buffer, rng, state)
-        raise
+        if pre_total and state.pretrain_step < pre_total:
+            # gradient steps on the offline data alone, logged at step - pretrain_steps; step 0 is online's
+            loop.run(Phase(pre_total, pretrain=True, utd=cfg.utd, log_every=budget.log_every,
+                           eval_every=budget.pretrain_eval_every or budget.eval_every,
+                           checkpoint_every=budget.checkpoint_every, eval_at_end=False))
+            run_dir.update_status(phase="online")
+        loop.run(online)
     finally:
         sink.close()
-    state.wall_time_s = wall_before + elapsed()
-    _status(run_dir, state, budget.steps, speed.rate())
-    ckpt.remove()  # a finished run is never resumed; its CSVs are the record
+    state.wall_time_s = loop.wall()
+    loop.status(online, state.step)
+    loop.ckpt.remove()  # a finished run is never resumed; its CSVs are the record
     return state
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One stretch of the loop: what a step does, and when the log / eval / checkpoint step acts on it.
+
+    A step advances `state.step` (`state.pretrain_step` when `pretrain`: logged at pretrain_step - total, so
+    pre-training ends at step 0) by one. With an `env` it is one env step, uniform actions up to `warmup`
+    and the client's `act` after; past `warmup`, one jitted update of `utd` gradient steps. A train row is
+    logged every `log_every` steps once there are update metrics; evaluations and checkpoints fall on
+    multiples of their interval (0: never) and on the phase's last step only where `eval_at_end` /
+    `checkpoint_at_end` say so. `check_every`: how often the update metrics are checked for NaN / inf.
+    """
+
+    total: int
+    env: Any = None  # None: gradient steps on the sampler's data alone (pre-training, offline-only)
+    pretrain: bool = False
+    warmup: int = 0
+    utd: int = 1
+    log_every: int = 0
+    eval_every: int = 0
+    checkpoint_every: int = 0
+    eval_at_end: bool = True
+    checkpoint_at_end: bool = False
+    check_every: int = 1
+
+    def logged(self, i: int) -> int:
+        """The step that step i of this phase is logged at."""
+        return i - self.total if self.pretrain else i
+
+    def due(self, i: int, every: int, at_end: bool) -> bool:
+        return at_end if i == self.total else bool(every) and i % every == 0
+
+
+class Loop:
+    """The one training loop: `run(phase)` for every phase of every client (train.run, behaviour training).
+
+    It holds what a checkpoint holds (agent, replay buffer, RNG, LoopState) with the sampler, the checkpoint
+    and the stop flag, and owns the order of things: stop check, env step, update, then the one log /
+    evaluate / checkpoint / status step. A client says what differs by overriding the hooks: `act` (after
+    warm-up), `store` (a transition), `reset_seed` (the training env's next episode), `updated` (after each
+    update), `has_eval` / `evaluate`, `log`, `status`, and `save` (what a checkpoint writes besides).
+    """
+
+    def __init__(self, agent: Any, buffer: Any, sampler: Any, rng: np.random.Generator, state: LoopState,
+                 ckpt: Checkpoint, stop: threading.Event):
+        self.agent, self.buffer, self.sampler, self.rng, self.state = agent, buffer, sampler, rng, state
+        self.ckpt, self.stop = ckpt, stop
+        self.speed = Rate()
+        self.metrics: dict[str, Any] = {}
+        self._started, self._wall_before, self._last_status = time.perf_counter(), state.wall_time_s, 0.0
+
+    def wall(self) -> float:
+        """Wall time of the run, accumulated over resumes."""
+        return self._wall_before + time.perf_counter() - self._started
+
+    # -- hooks -------------------------------------------------------------------------------------------
+    def act(self, obs: Any) -> np.ndarray:
+        raise NotImplementedError
+
+    def store(self, obs: Any, action: np.ndarray, reward: float, terminated: bool, truncated: bool,
+              next_obs: Any, info: dict[str, Any]) -> None:
+        raise NotImplementedError
+
+    def reset_seed(self) -> int:
+        raise NotImplementedError
+
+    def updated(self) -> None:
+        pass
+
+    def has_eval(self, step: int) -> bool:
+        return False
+
+    def evaluate(self, step: int) -> None:
+        pass
+
+    def log(self, phase: Phase, step: int) -> None:
+        pass
+
+    def status(self, phase: Phase, step: int) -> None:
+        pass
+
+    def save(self) -> None:
+        self.state.wall_time_s = self.wall()
+        self.ckpt.save(self.agent, self.buffer, self.rng, self.state)
+
+    # -- the loop ----------------------------------------------------------------------------------------
+    def run(self, phase: Phase) -> None:
+        """Run `phase` from where the state stands to its end. A stop request (the flag, checked at the top of
+        every step) or a KeyboardInterrupt checkpoints, so the same command resumes from here, then raises."""
+        self.speed.times.clear()  # each phase's rate starts afresh (pre-training's counts gradient steps)
+        self.metrics, self._last_status = {}, 0.0
+        try:
+            # A stop requested during this first evaluation lands at the top of the loop, before step 1: the
+            # checkpoint then holds step 0 and its evaluation is already logged, so a resume must not log it again.
+            if self._count(phase) == 0 and not self.has_eval(phase.logged(0)):
+                self.evaluate(phase.logged(0))
+            obs = phase.env.reset(seed=self.reset_seed())[0] if phase.env is not None else None
+            while self._count(phase) < phase.total:
+                if self.stop.is_set():
+                    raise KeyboardInterrupt("stop requested")
+                i = self._advance(phase)
+                if phase.env is not None:
+                    obs = self._env_step(phase, i, obs)
+                if i > phase.warmup:
+                    self.agent, self.metrics = agents.update(self.agent, self.sampler.sample(self.rng, phase.utd))
+                    if i % phase.check_every == 0:
+                        check_finite(self.metrics, phase.logged(i))
+                    self.updated()
+                self.speed.tick()
+                self._after_step(phase, i)
+        except KeyboardInterrupt:
+            self.save()
+            raise
+
+    def _count(self, phase: Phase) -> int:
+        return self.state.pretrain_step if phase.pretrain else self.state.step
+
+    def _advance(self, phase: Phase) -> int:
+        if phase.pretrain:
+            self.state.pretrain_step += 1
+        else:
+            self.state.step += 1
+        return self._count(phase)
+
+    def _env_step(self, phase: Phase, i: int, obs: Any) -> Any:
+        """Act (uniformly during warm-up), step, store; a finished episode resets the env. Returns the next obs."""
+        if i <= phase.warmup:
+            action = self.rng.uniform(-1.0, 1.0, size=phase.env.action_space.shape[0]).astype(np.float32)
+        else:
+            action = self.act(obs)
+        next_obs, reward, terminated, truncated, info = phase.env.step(action)
+        self.store(obs, action, reward, terminated, truncated, next_obs, info)
+        if terminated or truncated:
+            self.state.episodes += 1
+            next_obs, _ = phase.env.reset(seed=self.reset_seed())
+        return next_obs
+
+    def _after_step(self, phase: Phase, i: int) -> None:
+        """The one log / evaluate / checkpoint / status step, after every step of every phase."""
+        step = phase.logged(i)
+        if phase.log_every and i % phase.log_every == 0 and self.metrics:
+            self.log(phase, step)
+        if phase.due(i, phase.eval_every, phase.eval_at_end):
+            self.evaluate(step)
+        if phase.due(i, phase.checkpoint_every, phase.checkpoint_at_end):
+            self.save()
+        now = time.perf_counter()
+        if now - self._last_status > STATUS_EVERY_S:
+            self._last_status = now
+            self.status(phase, step)
+
+
+class RunLoop(Loop):
+    """train.run's client of the loop: a run's task (env, evaluation, training reward), offline data and
+    replay buffer, and its run directory (eval.csv, train.csv, status.json, checkpoints) and trackers."""
+
+    def __init__(self, spec: RunSpec, run_dir: RunDir, task: Any, sink: Any):
+        from rlpd_cli.data import MixedSampler
+        from rlpd_cli.data.pixels import replay_buffer_for
+        from rlpd_cli.tracking import warn
+
+        cfg, budget = spec.agent, spec.budget
+        self.spec, self.run_dir, self.task, self.sink = spec, run_dir, task, sink
+        offline = None
+        if cfg.uses_offline_data:
+            offline = task.load_dataset()  # made local before the run starts (worker.py: datagen.ensure_dataset)
+        self.env = None if cfg.offline_only else task.make_env(spec.seed)  # offline-only: evaluation envs only
+        self.reward_factor = 1.0
+        if cfg.reward_return_scale and offline is not None:
+            self.reward_factor = return_range_factor(offline.episode_returns())
+            offline = offline.with_reward_scale(self.reward_factor)
+        initial = offline if cfg.buffer == "initialize" else None  # SACfD: the offline data in the replay buffer
+        capacity = (0 if cfg.offline_only else budget.steps) + (initial.size if initial is not None else 0)
+        # pixel tasks: frames stored once, and the agent gets the (H, W, 3·S) observation shape
+        buffer, obs_dim = replay_buffer_for(task, task.act_dim, capacity, initial)
+        agent = agents.create_agent(cfg, obs_dim, task.act_dim, spec.seed)
+        ckpt = Checkpoint(run_dir.checkpoint_dir)
+        restored = ckpt.load_latest(agent, buffer, warn=lambda note: warn(run_dir, note))  # worker.log + status
+        if restored is None and initial is not None:
+            buffer.extend(initial)  # sampled uniformly with the online rows
+        agent, buffer, rng, state = restored or (agent, buffer, np.random.default_rng(spec.seed), LoopState())
+        sampler = MixedSampler(buffer, offline if cfg.buffer == "symmetric" else None,
+                               cfg.batch_size, cfg.offline_batch_size)
+        super().__init__(agent, buffer, sampler, rng, state, ckpt, _stop_requested)
+        # Rows logged after the restored step (or by a start that left no checkpoint) will be produced again;
+        # during pre-training the logged step is pretrain_step - pretrain_steps (negative).
+        pre_total = budget.pretrain_steps if cfg.pretrains else 0
+        if restored is None:
+            logged = -pre_total - 1
+        else:
+            logged = state.step if state.pretrain_step >= pre_total else state.pretrain_step - pre_total
+        run_dir.eval_log().truncate_after(logged)
+        run_dir.train_log().truncate_after(logged)
+        self.eval_log, self.train_log = run_dir.eval_log(), run_dir.train_log(agents.train_metrics(cfg))
+        self.episodes = OnlineEpisodes()
+
+    def reset_seed(self) -> int:
+        return self.spec.seed + 1_000 * self.state.episodes
+
+    def act(self, obs: Any) -> np.ndarray:
+        self.agent, action = agents.sample_actions(self.agent, obs)
+        return action
+
+    def store(self, obs, action, reward, terminated, truncated, next_obs, info) -> None:
+        self.episodes.step(float(reward), info)
+        # Bootstrap through time limits: mask is 0 only on a true termination.
+        reward = self.task.train_reward(np.float32(reward)) * np.float32(self.reward_factor)
+        self.buffer.insert(obs, action, reward, 0.0 if terminated else 1.0, next_obs)
+        if terminated or truncated:
+            self.episodes.end()
+
+    def has_eval(self, step: int) -> bool:
+        return self.eval_log.has_step(step)
+
+    def evaluate(self, step: int) -> None:
+        def policy(obs: np.ndarray) -> np.ndarray:
+            return agents.eval_actions(self.agent, obs)
+
+        result = self.task.evaluate(policy, self.spec.budget.eval_episodes, seed=10_000 + self.spec.seed)
+        score = float(result["normalized_score"])
+        self.state.last_score = score if math.isfinite(score) else None
+        row = {"step": step, **result, "wall_time_s": self.wall(), "env_steps_per_s": self.speed.rate()}
+        self.eval_log.append(row)
+        self.speed.pause(self.sink.eval(row, policy))  # video time stays out of steps/s
+
+    def log(self, phase: Phase, step: int) -> None:
+        row = {"step": step, **{k: float(v) for k, v in self.metrics.items()},
+               **({} if phase.pretrain else self.episodes.flush()),
+               "steps_per_s": self.speed.rate(), "wall_time_s": self.wall(), "peak_rss_mb": peak_rss_mb()}
+        self.train_log.append(row)
+        self.sink.train(row)
+
+    def status(self, phase: Phase, step: int) -> None:
+        rate, total = self.speed.rate(), self.spec.budget.steps
+        now = {"latest_score": self.state.last_score, "wall_time_s": self.wall(), "peak_rss_mb": peak_rss_mb()}
+        if phase.pretrain:
+            self.run_dir.update_status(step=step, total_steps=total, phase="pretrain", steps_per_s=rate, **now)
+        else:
+            eta = (total - step) / rate if rate > 0 else None
+            self.run_dir.update_status(step=step, total_steps=total, steps_per_s=rate, eta_s=eta, **now)
 
 
 def return_range_factor(returns: np.ndarray) -> float:
@@ -226,13 +335,6 @@ def return_range_factor(returns: np.ndarray) -> float:
     if not math.isfinite(spread) or spread <= 0:
         raise ValueError("reward_return_scale needs dataset episodes with different returns")
     return 1000.0 / spread
-
-
-def _status(run_dir: RunDir, state: LoopState, total: int, rate: float) -> None:
-    eta = (total - state.step) / rate if rate > 0 else None
-    run_dir.update_status(step=state.step, total_steps=total, steps_per_s=rate, eta_s=eta,
-                          latest_score=state.last_score, wall_time_s=state.wall_time_s,
-                          peak_rss_mb=peak_rss_mb())
 
 
 class OnlineEpisodes:

@@ -15,7 +15,9 @@ Rollouts are stochastic (a ~ π(·|s), as D4RL's), one env per episode stream: e
 
 Training (`train_behaviour`) is plain SAC from `rlpd_cli.agents` (the `sac` algo preset: 2 critics of
 2 x 256, clipped double Q, UTD 1, no LayerNorm, entropy in the backup) with the target entropy -dim(A) of
-Haarnoja et al. It writes into a work directory:
+Haarnoja et al., run by the training loop of `rlpd_cli.train` (`BehaviourLoop` is its client: how it acts,
+what it stores, evaluates and checkpoints). Rollouts and evaluations run on the one rollout engine
+(`rlpd_cli.envs.rollout`). It writes into a work directory:
     checkpoint/     agent + replay + loop state (resume: run the same command again)
     snapshots/      the actor after every evaluation, `actor-<step>.msgpack`
     evals.jsonl     one line per evaluation: step, mean/std of the stochastic return, wall time
@@ -42,8 +44,8 @@ import os
 import shutil
 import signal
 import threading
-import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -51,12 +53,13 @@ import numpy as np
 
 from rlpd_cli import agents
 from rlpd_cli.agents.config import AgentConfig, resolve_agent
-from rlpd_cli.checkpointing import Checkpoint, LoopState, check_finite
+from rlpd_cli.checkpointing import Checkpoint, LoopState
 from rlpd_cli.data.buffer import MixedSampler, ReplayBuffer
 from rlpd_cli.data.catalogue import BODIES, HORIZON, policy_path, record_path, replay_path, resolve_body
 from rlpd_cli.envs import rollout as engine
 from rlpd_cli.errors import DatasetError
 from rlpd_cli.specs import with_legacy_values
+from rlpd_cli.train import Loop, Phase
 
 
 def check_spaces(env, env_id: str) -> None:
@@ -174,11 +177,9 @@ def train_behaviour(body: str, work_dir: Path, steps: int | None = None, env_id:
 
     Resumable: a checkpoint is written at every evaluation and on Ctrl-C / SIGTERM; running again continues
     from it (the episode in flight at the stop is cut there, marked truncated). `progress` gets one dict per
-    evaluation. `stop` (set from anywhere) stops the run the same way as Ctrl-C.
+    evaluation. `stop` (set from anywhere) stops the run the same way as Ctrl-C. The loop is train.py's
+    (`Loop.run`), with `BehaviourLoop` saying what differs.
     """
-    import jax
-
-
     spec = resolve_body(body, env_id)
     steps = steps or spec.train_steps
     work_dir = Path(work_dir)
@@ -187,15 +188,30 @@ def train_behaviour(body: str, work_dir: Path, steps: int | None = None, env_id:
     check_spaces(env, spec.env_id)
     obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
     config = behaviour_config(act_dim)
+    _check_settings(work_dir, {"body": body, "env_id": spec.env_id, "steps": steps, "seed": seed,
+                               "eval_every": eval_every, "eval_episodes": eval_episodes,
+                               "start_training": start_training, "agent": config.model_dump(mode="json")})
+    loop = BehaviourLoop(work_dir, spec.env_id, config, (obs_dim, act_dim), steps, seed, eval_episodes,
+                         progress, stop or threading.Event())
+    (work_dir / "done.json").unlink(missing_ok=True)
+    # SAC with UTD 1; the metrics are checked for NaN every 1000 updates (reading them back costs time)
+    phase = Phase(steps, env=env, warmup=start_training, eval_every=eval_every, checkpoint_every=eval_every,
+                  checkpoint_at_end=True, check_every=1000)
+    with _stop_on_signals(loop.stop):
+        loop.run(phase)
+    done = {"steps": loop.state.step, "wall_time_s": loop.state.wall_time_s}
+    (work_dir / "done.json").write_text(json.dumps(done))
+    return work_dir
+
+
+def _check_settings(work_dir: Path, meta: dict[str, Any]) -> None:
+    """Write run.json; a work dir holding a run with other settings (the step budget aside) is refused."""
     meta_path = work_dir / "run.json"
-    meta = {"body": body, "env_id": spec.env_id, "steps": steps, "seed": seed, "eval_every": eval_every,
-            "eval_episodes": eval_episodes, "start_training": start_training,
-            "agent": config.model_dump(mode="json")}
     if meta_path.exists():
         old = json.loads(meta_path.read_text())
         # An agent field added by a later rlpd release is read at its default: an upgrade keeps the run resumable;
         # one whose default changed (the init, issue 24) is read at the value the old run had (LEGACY_VALUES).
-        fields = type(config).model_fields
+        fields = AgentConfig.model_fields
         old_agent = with_legacy_values("agent", old.get("agent", {}))
         old["agent"] = {**{k: meta["agent"][k] for k in meta["agent"]
                            if k not in old_agent and meta["agent"][k] == _json_default(fields[k])},
@@ -205,85 +221,86 @@ def train_behaviour(body: str, work_dir: Path, steps: int | None = None, env_id:
                                hint="use another --work-dir, or remove it to start over")
     meta_path.write_text(json.dumps(meta, indent=1))
 
-    agent = agents.create_agent(config, obs_dim, act_dim, seed)
-    buffer = ReplayBuffer(obs_dim, act_dim, steps)
-    stream = Transitions(obs_dim, act_dim, steps)
-    rng = np.random.default_rng(seed)
-    state = LoopState()
-    ckpt = Checkpoint(work_dir / "checkpoint")
-    if ckpt.exists():
-        agent, buffer, rng, state = ckpt.load(agent, buffer)
-        buffer = _grow(buffer, steps)
-        stream.load(ckpt.path / "transitions.npz")
-        if stream.size and not (stream.terminations[stream.size - 1] or stream.truncations[stream.size - 1]):
-            stream.truncations[stream.size - 1] = True  # the episode in flight was cut by the stop
-        _truncate_jsonl(work_dir / "evals.jsonl", state.step)
-    sampler = MixedSampler(buffer, None, config.batch_size, 0)
-    eval_envs = [make_env(spec.env_id) for _ in range(min(eval_episodes, 5))]
 
-    started = time.perf_counter()
-    wall_before = state.wall_time_s
-
-    def evaluate(step: int) -> None:
-        params = jax.device_get(agent.actor.params)
-        act = NumpyActor(params)
-        returns = evaluate_policy(spec.env_id, act, act_dim, eval_episodes, seed=100_000 + step, envs=eval_envs)
-        save_params(params, config, obs_dim, act_dim, work_dir / "snapshots" / f"actor-{step:07d}.msgpack")
-        row = {"step": step, "return_mean": float(returns.mean()), "return_std": float(returns.std()),
-               "wall_time_s": wall_before + time.perf_counter() - started, "episodes": state.episodes}
-        with open(work_dir / "evals.jsonl", "a") as f:
-            f.write(json.dumps(row) + "\n")
-        if progress is not None:
-            progress({**row, "total_steps": steps})
-
-    def checkpoint() -> None:
-        state.wall_time_s = wall_before + time.perf_counter() - started
-        tmp_stream = work_dir / "transitions.tmp.npz"
-        stream.save(tmp_stream)
-        ckpt.save(agent, buffer, rng, state)
-        os.replace(tmp_stream, ckpt.path / "transitions.npz")
-
-    (work_dir / "done.json").unlink(missing_ok=True)
-    if state.step == 0:
-        evaluate(0)
-    actor = NumpyActor(jax.device_get(agent.actor.params))
-    obs, _ = env.reset(seed=seed * 1_000_003 + state.episodes)
-    # Ctrl-C / SIGTERM only set a flag, checked between steps: raising inside `agents.update` could land
-    # after the agent's buffers were donated, with nothing valid left to checkpoint (see train.py).
-    stop = stop or threading.Event()
+@contextmanager
+def _stop_on_signals(stop: threading.Event):
+    """Ctrl-C / SIGTERM only set `stop` while training (in the main thread), checked between steps: raising
+    inside `agents.update` could land after the agent's buffers were donated, with nothing valid to save."""
     handlers = {}
     if threading.current_thread() is threading.main_thread():
         handlers = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        while state.step < steps:
-            if stop.is_set():
-                checkpoint()
-                raise KeyboardInterrupt("stop requested")
-            state.step += 1
-            if state.step <= start_training:
-                action = rng.uniform(-1.0, 1.0, size=act_dim).astype(np.float32)
-            else:
-                action = actor(obs[None], rng.standard_normal((1, act_dim)))[0]
-            next_obs, reward, terminated, truncated, _ = env.step(action)
-            buffer.insert(obs, action, np.float32(reward), 0.0 if terminated else 1.0, next_obs)
-            stream.add(obs, action, reward, terminated, truncated, next_obs)
-            obs = next_obs
-            if terminated or truncated:
-                state.episodes += 1
-                obs, _ = env.reset(seed=seed * 1_000_003 + state.episodes)
-            if state.step > start_training:
-                agent, metrics = agents.update(agent, sampler.sample(rng, 1))
-                actor = NumpyActor(jax.device_get(agent.actor.params))
-                if state.step % 1000 == 0:
-                    check_finite(metrics, state.step)
-            if state.step % eval_every == 0 or state.step == steps:
-                evaluate(state.step)
-                checkpoint()
+        yield
     finally:
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
-    (work_dir / "done.json").write_text(json.dumps({"steps": state.step, "wall_time_s": state.wall_time_s}))
-    return work_dir
+
+
+class BehaviourLoop(Loop):
+    """train_behaviour's client of the training loop: acting with a NumpyActor of the current policy, the
+    training stream (`Transitions`, saved with each checkpoint), evals.jsonl and the actor snapshots."""
+
+    def __init__(self, work_dir: Path, env_id: str, config: AgentConfig, dims: tuple[int, int], steps: int,
+                 seed: int, eval_episodes: int, progress: Callable[[dict[str, Any]], None] | None,
+                 stop: threading.Event):
+        import jax
+
+        obs_dim, act_dim = dims
+        self.work_dir, self.env_id, self.config, self.dims, self.steps = work_dir, env_id, config, dims, steps
+        self.seed, self.eval_episodes, self.progress = seed, eval_episodes, progress
+        self._device_get = jax.device_get
+        agent = agents.create_agent(config, obs_dim, act_dim, seed)
+        buffer = ReplayBuffer(obs_dim, act_dim, steps)
+        self.stream = Transitions(obs_dim, act_dim, steps)
+        rng, state = np.random.default_rng(seed), LoopState()
+        ckpt = Checkpoint(work_dir / "checkpoint")
+        restored = ckpt.exists()
+        if restored:
+            agent, buffer, rng, state = ckpt.load(agent, buffer)
+            buffer = _grow(buffer, steps)
+            self.stream.load(ckpt.path / "transitions.npz")
+            last = self.stream.size - 1
+            if self.stream.size and not (self.stream.terminations[last] or self.stream.truncations[last]):
+                self.stream.truncations[last] = True  # the episode in flight was cut by the stop
+        # rows after the checkpoint (or of a start that left none) are produced again
+        _truncate_jsonl(work_dir / "evals.jsonl", state.step if restored else -1)
+        super().__init__(agent, buffer, MixedSampler(buffer, None, config.batch_size, 0), rng, state, ckpt, stop)
+        self.eval_envs = [make_env(env_id) for _ in range(min(eval_episodes, 5))]
+        self.updated()
+
+    def reset_seed(self) -> int:
+        return self.seed * engine.RESET_SEED_STRIDE + self.state.episodes
+
+    def updated(self) -> None:
+        self.actor = NumpyActor(self._device_get(self.agent.actor.params))
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.actor(obs[None], self.rng.standard_normal((1, self.dims[1])))[0]
+
+    def store(self, obs, action, reward, terminated, truncated, next_obs, info) -> None:
+        self.buffer.insert(obs, action, np.float32(reward), 0.0 if terminated else 1.0, next_obs)
+        self.stream.add(obs, action, reward, terminated, truncated, next_obs)
+
+    def has_eval(self, step: int) -> bool:
+        return any(e["step"] == step for e in read_evals(self.work_dir))
+
+    def evaluate(self, step: int) -> None:
+        params = self._device_get(self.agent.actor.params)
+        returns = evaluate_policy(self.env_id, NumpyActor(params), self.dims[1], self.eval_episodes,
+                                  seed=100_000 + step, envs=self.eval_envs)
+        save_params(params, self.config, *self.dims, self.work_dir / "snapshots" / f"actor-{step:07d}.msgpack")
+        row = {"step": step, "return_mean": float(returns.mean()), "return_std": float(returns.std()),
+               "wall_time_s": self.wall(), "episodes": self.state.episodes}
+        with open(self.work_dir / "evals.jsonl", "a") as f:
+            f.write(json.dumps(row) + "\n")
+        if self.progress is not None:
+            self.progress({**row, "total_steps": self.steps})
+
+    def save(self) -> None:
+        tmp_stream = self.work_dir / "transitions.tmp.npz"
+        self.stream.save(tmp_stream)
+        super().save()
+        os.replace(tmp_stream, self.ckpt.path / "transitions.npz")
 
 
 def _json_default(field_info) -> Any:
@@ -444,14 +461,7 @@ def finalize_behaviour(work_dir: Path, policy_dir: Path, final_episodes: int = 1
     policy_dir.mkdir(parents=True, exist_ok=True)
     for level, step in (("medium", medium_step), ("expert", expert_step)):
         shutil.copyfile(snap / f"actor-{step:07d}.msgpack", policy_path(policy_dir, name, level))
-    with np.load(stream_file) as f:
-        stream = {k: f[k][:medium_step] for k in Transitions.KEYS}
-    stream["truncations"][-1] |= ~stream["terminations"][-1]  # the buffer is cut at the medium point
-    ends = stream["terminations"] | stream["truncations"]
-    np.savez_compressed(
-        replay_path(policy_dir, name), observations=stream["observations"], actions=stream["actions"],
-        rewards=stream["rewards"], terminations=stream["terminations"], truncations=stream["truncations"],
-        final_observations=stream["next_observations"][ends])
+    replay_episodes = _write_medium_replay(stream_file, replay_path(policy_dir, name), medium_step)
     done = json.loads((work_dir / "done.json").read_text()) if (work_dir / "done.json").exists() else None
     loop = json.loads((work_dir / "checkpoint" / "loop.json").read_text())
     all_evals = [e for e in read_evals(work_dir) if e["step"] <= recorded]
@@ -466,7 +476,7 @@ def finalize_behaviour(work_dir: Path, policy_dir: Path, final_episodes: int = 1
         "random_return": float(random_returns.mean()), "random_return_std": float(random_returns.std()),
         "ref_min_score": float(random_returns.mean()), "ref_max_score": float(expert_returns.mean()),
         "final_episodes": final_episodes, "medium_replay_transitions": int(medium_step),
-        "medium_replay_episodes": int(ends.sum()),
+        "medium_replay_episodes": replay_episodes,
         "evals": [{"step": e["step"], "return_mean": round(e["return_mean"], 1)} for e in all_evals],
     }
     if name in BODIES:
@@ -476,6 +486,19 @@ def finalize_behaviour(work_dir: Path, policy_dir: Path, final_episodes: int = 1
     for e in [env, *envs]:
         e.close()
     return record
+
+
+def _write_medium_replay(stream_file: Path, path: Path, medium_step: int) -> int:
+    """The training stream up to the medium policy's step, as shipped; returns its number of episodes."""
+    with np.load(stream_file) as f:
+        stream = {k: f[k][:medium_step] for k in Transitions.KEYS}
+    stream["truncations"][-1] |= ~stream["terminations"][-1]  # the buffer is cut at the medium point
+    ends = stream["terminations"] | stream["truncations"]
+    np.savez_compressed(
+        path, observations=stream["observations"], actions=stream["actions"], rewards=stream["rewards"],
+        terminations=stream["terminations"], truncations=stream["truncations"],
+        final_observations=stream["next_observations"][ends])
+    return int(ends.sum())
 
 
 def load_replay(policy_dir: Path, body: str) -> list[dict]:
