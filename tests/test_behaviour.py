@@ -325,3 +325,16 @@ def test_bad_behaviour_input_is_one_clear_error(tmp_path, store):
     assert "Traceback" not in missing.stderr
     level = rlpd("data", "generate", "hopper", "--policies", str(tmp_path), "--level", "great")
     assert level.returncode != 0 and "unknown level 'great'" in level.stderr
+
+
+def test_a_stop_during_the_first_evaluation_resumes_without_logging_it_twice(tmp_path):
+    import threading
+
+    work, stop = tmp_path / "hopper", threading.Event()
+    with pytest.raises(KeyboardInterrupt):  # the stop lands at the top of the loop: a checkpoint at step 0
+        behaviour.train_behaviour("hopper", work, steps=40, eval_every=20, eval_episodes=1, start_training=40,
+                                  progress=lambda row: stop.set(), stop=stop)
+    assert json.loads((work / "checkpoint" / "loop.json").read_text())["step"] == 0
+    behaviour.train_behaviour("hopper", work, steps=40, eval_every=20, eval_episodes=1, start_training=40)
+    assert [e["step"] for e in behaviour.read_evals(work)] == [0, 20, 40]
+    assert (work / "done.json").exists()
