@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from rich.console import Console, Group
 from rich.live import Live
@@ -12,9 +12,7 @@ from rich.table import Table
 from rich.text import Text
 
 from rlpd_cli.output import STATE_STYLE, fmt_duration
-
-if TYPE_CHECKING:
-    from rlpd_cli.plan import PlannedRun
+from rlpd_cli.plan import PlannedRun
 
 ENDED = ("done", "failed", "diverged", "interrupted")
 
