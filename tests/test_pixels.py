@@ -368,11 +368,12 @@ def test_trunk_conv_gradient_equals_jaxs_own(shape):
 
     from rlpd_cli.agents.encoders import _NHWC, conv_valid
 
-    key_x, key_k, key_y = jax.random.split(jax.random.PRNGKey(0), 3)
-    x = jax.random.normal(key_x, shape)
-    kernel = jax.random.normal(key_k, (3, 3, shape[-1], 8))
+    # numpy draws: each jax.random.normal of a new shape is a threefry program that takes ~2 s to compile on CPU
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal(shape, dtype=np.float32)
+    kernel = rng.standard_normal((3, 3, shape[-1], 8), dtype=np.float32)
     out_shape = (shape[0], (shape[1] - 3) // 2 + 1, (shape[2] - 3) // 2 + 1, 8)
-    weights = jax.random.normal(key_y, out_shape)
+    weights = rng.standard_normal(out_shape, dtype=np.float32)
 
     def ref(x, k):
         return jax.lax.conv_general_dilated(x, k, (2, 2), "VALID", dimension_numbers=_NHWC)
@@ -441,11 +442,12 @@ def test_only_the_critic_trains_the_conv_trunk():
         qs = nets.critic.apply({"params": agent.critic.params}, obs, actions)
         return jnp.mean(0.1 * log_probs - qs.mean(axis=0))
 
-    grads = jax.grad(actor_loss)(agent.actor.params)
+    # jitted: one program to compile, where op-by-op differentiation compiles each op of both nets on its own
+    grads = jax.jit(jax.grad(actor_loss))(agent.actor.params)
     assert all(float(jnp.abs(g).max()) == 0.0 for g in jax.tree.leaves(grads["trunk"]))
     assert max(float(jnp.abs(g).max()) for g in jax.tree.leaves(grads["head"])) > 0
 
-    critic_grads = jax.grad(lambda p: nets.critic.apply({"params": p}, obs, jnp.zeros((4, 2))).sum())(
+    critic_grads = jax.jit(jax.grad(lambda p: nets.critic.apply({"params": p}, obs, jnp.zeros((4, 2))).sum()))(
         agent.critic.params)
     assert min(float(jnp.abs(g).max()) for g in jax.tree.leaves(critic_grads["trunk"])) > 0
 

@@ -452,7 +452,9 @@ def test_status_and_results_never_fail_while_a_real_run_saves_continuously(tmp_p
     Python API read the tree all the way through the run."""
     from rlpd_cli import api
 
-    path = tiny_suite(tmp_path, steps=300)
+    # 600 steps: the saving window (steps 100-600) outlasts a dozen scans even when another test process (xdist)
+    # shares the cores and the programs come from the compile cache; with 300 it once saw only 9
+    path = tiny_suite(tmp_path, steps=600)
     path.write_text(path.read_text().replace("checkpoint_every: 100", "checkpoint_every: 5"))
     out = tmp_path / "out"
     launcher = subprocess.Popen([sys.executable, "-m", "rlpd_cli", "run", str(path), "--out", str(out)],
