@@ -32,8 +32,12 @@ import numpy as np
 
 from rlpd_cli import agents
 from rlpd_cli.checkpointing import Checkpoint, LoopState, check_finite
+from rlpd_cli.data import MixedSampler
+from rlpd_cli.data.pixels import replay_buffer_for
 from rlpd_cli.results import RunDir
 from rlpd_cli.specs import RunSpec
+from rlpd_cli.tasks.registry import get_task
+from rlpd_cli.tracking import open_sink, warn
 
 STATUS_EVERY_S = 1.0
 
@@ -54,10 +58,7 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     Two phases of the one loop (`Loop.run`): offline pre-training for the algorithms that pre-train, then
     the online steps (for offline-only algorithms, gradient steps with no env).
     """
-    import jax
-
-    from rlpd_cli.tasks.registry import get_task
-    from rlpd_cli.tracking import open_sink
+    import jax  # heavy (about 1 s): only a run needs it
 
     cfg, budget = spec.agent, spec.budget
     task = get_task(spec.task)
@@ -244,10 +245,6 @@ class RunLoop(Loop):
     replay buffer, and its run directory (eval.csv, train.csv, status.json, checkpoints) and trackers."""
 
     def __init__(self, spec: RunSpec, run_dir: RunDir, task: Any, sink: Any):
-        from rlpd_cli.data import MixedSampler
-        from rlpd_cli.data.pixels import replay_buffer_for
-        from rlpd_cli.tracking import warn
-
         cfg, budget = spec.agent, spec.budget
         self.spec, self.run_dir, self.task, self.sink = spec, run_dir, task, sink
         offline = None
