@@ -1,0 +1,14 @@
+# Issue 25's settings study on the large maze (docs/results.md section 1c): the quickstart's agent, then the
+# paper's sparse-reward workflow (Sec. 5, Table 2: no clipped double Q, no entropy in the backup, 3 layers),
+# then width. 20k env steps, evaluated every 1k: more than twice the step where the quickstart agent first
+# solved this maze (7k-8k, issue 25). Run: rlpd run benchmarks/settings/pointmaze-large.yaml --seeds 5
+name: settings-large
+seeds: 5
+budget: {steps: 20000, start_training: 1000, eval_every: 1000, eval_episodes: 10, log_every: 500, checkpoint_every: 5000}
+agent: {hidden_dim: 64, num_layers: 2, ensemble_size: 10, num_min_qs: 2, utd: 10, init_temperature: 0.1, batch_size: 96}
+tasks: [pointmaze-large]
+variants:
+  quickstart: {}
+  z1-noent: {num_min_qs: 1, backup_entropy: false}
+  z1-noent-3l: {num_min_qs: 1, backup_entropy: false, num_layers: 3}
+  z1-noent-w128: {num_min_qs: 1, backup_entropy: false, hidden_dim: 128}
