@@ -25,6 +25,13 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from rlpd_cli.agents.xla_flags import COMPILE_CACHE_ENV, compile_cache_dir
+from rlpd_cli.data.store import d4rl_dirs, datasets_root
+from rlpd_cli.plan import plan_suite
+from rlpd_cli.preflight import data_needs
+from rlpd_cli.specs import load_suite
+from rlpd_cli.tasks.registry import get_task
+
 OK, WARN, FAIL = "ok", "warn", "fail"
 GL_BACKENDS = ("egl", "osmesa", "glfw")
 GL_TIMEOUT_S = 60.0
@@ -152,8 +159,6 @@ def check_physics() -> Check:
     """The quickstart's env steps (MuJoCo physics through gymnasium-robotics); no rendering needed."""
     import mujoco
 
-    from rlpd_cli.tasks.registry import get_task
-
     task = get_task(QUICKSTART_TASK)
     env = task.make_env(0)
     try:
@@ -225,8 +230,6 @@ def _writable(path: Path) -> tuple[bool, Path]:
 
 def check_datasets() -> Check:
     """The Minari store (and the D4RL / V-D4RL roots): writable, and what is local."""
-    from rlpd_cli.data.store import d4rl_dirs, datasets_root
-
     root = datasets_root()
     writable, probe = _writable(root)
     local = sorted(m.parent.parent.relative_to(root).as_posix() for m in root.rglob("metadata.json")
@@ -246,10 +249,6 @@ def check_datasets() -> Check:
 
 def check_quickstart_data() -> Check:
     """Where the quickstart's offline dataset stands (generated on its first run when missing)."""
-    from rlpd_cli.plan import plan_suite
-    from rlpd_cli.preflight import data_needs
-    from rlpd_cli.specs import load_suite
-
     quickstart = Path(__file__).resolve().parent.parent / "suites" / "quickstart.yaml"
     if not quickstart.exists():
         return Check("quickstart-data", WARN, f"{quickstart} is not here (an installed, not a cloned, rlpd)")
@@ -260,8 +259,6 @@ def check_quickstart_data() -> Check:
 
 def check_compile_cache() -> Check:
     """JAX's persistent compilation cache (agents/xla_flags.py): where, writable, how much is in it."""
-    from rlpd_cli.agents.xla_flags import COMPILE_CACHE_ENV, compile_cache_dir
-
     user = os.environ.get("JAX_COMPILATION_CACHE_DIR")
     path = Path(user) if user else compile_cache_dir()
     if path is None:

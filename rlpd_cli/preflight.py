@@ -27,11 +27,16 @@ from pathlib import Path
 from rich.markup import escape
 from rich.table import Table
 
+from rlpd_cli.checkpointing import Checkpoint
+from rlpd_cli.data.store import fetch_command, is_path_ref, resolve
+from rlpd_cli.data.vd4rl import is_vd4rl_ref
 from rlpd_cli.errors import RlpdError, UsageError
+from rlpd_cli.launch.local import available_cpus
 from rlpd_cli.output import fmt_duration
 from rlpd_cli.plan import PlannedRun
 from rlpd_cli.results import RunDir, find_run_dirs, run_id_of
-from rlpd_cli.specs import Suite
+from rlpd_cli.specs import Suite, hashed_fields
+from rlpd_cli.tasks.registry import get_task
 
 BACKENDS = ("local", "ray", "slurm")
 _BACKEND_NEEDS = {"ray": ("ray", "ray"), "slurm": ("submitit", "slurm")}  # module, extra
@@ -107,8 +112,6 @@ def elsewhere_lines(busy: list[Elsewhere], root: Path, wait: bool) -> list[str]:
 
 def free_cpus(busy: list[Elsewhere]) -> list[int] | None:
     """This machine's CPUs minus those the busy runs' live workers are pinned to; None when none is taken."""
-    from rlpd_cli.launch.local import available_cpus
-
     taken: set[int] = set()
     for b in busy:
         if b.pid and (not b.host or b.host == socket.gethostname()) and hasattr(os, "sched_getaffinity"):
@@ -153,10 +156,6 @@ class DataNeed:
 
 def data_needs(runs: list[PlannedRun], download: bool = False) -> dict[str, DataNeed]:
     """Per task of the plan: where its offline dataset stands, without generating or fetching anything."""
-    from rlpd_cli.data.store import fetch_command, is_path_ref, resolve
-    from rlpd_cli.data.vd4rl import is_vd4rl_ref
-    from rlpd_cli.tasks.registry import get_task
-
     needs: dict[str, DataNeed] = {}
     for run in runs:
         name = run.spec.task.name
@@ -189,8 +188,6 @@ def data_needs(runs: list[PlannedRun], download: bool = False) -> dict[str, Data
 
 # -- cost -----------------------------------------------------------------------------------------------
 def _config_key(spec) -> str:
-    from rlpd_cli.specs import hashed_fields
-
     task = spec.task.model_dump(mode="json", exclude={"agent", "budget"})
     agent = hashed_fields("agent", spec.agent.model_dump(mode="json"))
     return json.dumps({"task": task, "agent": agent}, sort_keys=True, default=str)
@@ -312,8 +309,6 @@ def _state_cell(run: PlannedRun, force: bool, busy: Elsewhere | None, source: Ru
         where = source.path.relative_to(root) if source.path.is_relative_to(root) else source.path
         return f"[green]reuse[/] {escape(str(where))}", False
     if state in ("interrupted", "failed", "diverged", "running", "queued"):
-        from rlpd_cli.checkpointing import Checkpoint
-
         resumes = Checkpoint(run.run_dir.checkpoint_dir).exists()
         return f"{state} ({'resumes from its last checkpoint' if resumes else 'starts over'})", True
     return state, True

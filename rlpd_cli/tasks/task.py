@@ -17,6 +17,9 @@ from typing import Any
 
 import numpy as np
 
+from rlpd_cli.data.offline import OfflineData
+from rlpd_cli.data.pixels import PixelOfflineData
+from rlpd_cli.data.store import load_raw, missing_error, read_metadata, resolve
 from rlpd_cli.envs.rollout import rollout, stacked_obs
 from rlpd_cli.errors import DatasetError
 
@@ -62,8 +65,6 @@ class Task:
     # ----------------------------------------------------------------------------------------------------
 
     def _local_option(self) -> tuple[str, ...] | None:
-        from rlpd_cli.data.store import resolve
-
         return next((opt for opt in self.dataset_options if all(resolve(r) is not None for r in opt)), None)
 
     @property
@@ -84,8 +85,6 @@ class Task:
 
     def missing_error(self) -> DatasetError:
         """The error for offline data that is not on this machine: where rlpd looked and how to get it."""
-        from rlpd_cli.data.store import missing_error
-
         return missing_error(self.dataset_options[0], f"task {self.name}", self.dataset_options)
 
     def train_reward(self, rewards: np.ndarray) -> np.ndarray:
@@ -94,9 +93,6 @@ class Task:
 
     def load_dataset(self):
         """The offline data as OfflineData, with `train_reward` applied and masks = 1 - terminations."""
-        from rlpd_cli.data.offline import OfflineData
-        from rlpd_cli.data.store import load_raw
-
         if not self.dataset_options:
             raise DatasetError(f"task {self.name} has no offline dataset",
                                hint="give `dataset:` for this task, or set agent.offline_ratio: 0")
@@ -119,8 +115,6 @@ class Task:
 
     def _pixel_dataset(self, raw, refs):
         """V-D4RL frames (stored once, stacked by index at sampling time) with their actions and rewards."""
-        from rlpd_cli.data.pixels import PixelOfflineData
-
         frame = tuple(raw.observations.shape[1:])
         want = self.obs_shape[:-1] + (3,)
         if frame != want or raw.actions.shape[1] != self.act_dim:
@@ -151,8 +145,6 @@ class Task:
             return self._cache["env_spec"]
         env_id, kwargs = self.env_id, dict(self.env_kwargs)
         if self.env_from_dataset and self.dataset_options:
-            from rlpd_cli.data.store import read_metadata
-
             meta = read_metadata(self.dataset_refs[0])
             spec_json = (meta or {}).get("eval_env_spec")
             if spec_json:
