@@ -1,5 +1,5 @@
-"""Shared fixtures: a private Minari store holding the embedded quickstart dataset and one compilation cache,
-each made once per `pytest` session and shared by its xdist workers (`-n auto` in pyproject.toml)."""
+"""Shared fixtures: a private Minari store holding the embedded quickstart dataset, made once per `pytest` session
+for all its xdist workers (`-n auto` in pyproject.toml), and one compilation cache that they all use."""
 
 from __future__ import annotations
 
@@ -49,19 +49,33 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 
 
 @pytest.fixture(scope="session", autouse=True)
-def _compile_cache(tmp_path_factory):
-    """One fresh compilation cache for the session, never the user's ~/.cache/rlpd/xla: used by the test
-    processes (every xdist worker) and inherited by the run workers and scripts that tests start."""
+def _compile_cache(request, tmp_path_factory):
+    """The compilation cache of the test processes (every xdist worker) and of the run workers and scripts the
+    tests start, never the user's ~/.cache/rlpd/xla: .pytest_cache/d/rlpd-xla, kept from one `pytest` to the
+    next, so a contributor's next run loads the programs instead of compiling them (`pytest --cache-clear`
+    starts cold, as CI's clean clone does); without pytest's cache plugin, a fresh folder for this session."""
     from rlpd_cli.agents.xla_flags import apply_compile_cache
 
-    previous = os.environ.get("RLPD_COMPILE_CACHE")
-    os.environ["RLPD_COMPILE_CACHE"] = str(made_once(tmp_path_factory, "xla_cache", lambda path: None))
-    apply_compile_cache()
-    yield
-    if previous is None:
-        os.environ.pop("RLPD_COMPILE_CACHE", None)
+    cache = getattr(request.config, "cache", None)
+    if cache is not None:
+        path = cache.mkdir("rlpd-xla")
     else:
-        os.environ["RLPD_COMPILE_CACHE"] = previous
+        path = made_once(tmp_path_factory, "xla_cache", lambda path: None)
+    names = ("RLPD_COMPILE_CACHE", "JAX_COMPILATION_CACHE_DIR", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS")
+    previous = {name: os.environ.get(name) for name in names}
+    os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)  # a user's own cache stays out of the tests
+    os.environ["RLPD_COMPILE_CACHE"] = str(path)
+    host_dir = apply_compile_cache()
+    # The same folder for the scripts the tests start that turn on no cache themselves (benchmarks/): JAX reads
+    # these two at import.
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = str(host_dir)
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
+    yield
+    for name, value in previous.items():
+        if value is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = value
 
 
 def _generate_embedded(root: Path) -> None:
