@@ -3,13 +3,17 @@ lives here. Of our package it imports only the API, the error types and the prin
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
 import os
 import shlex
 import signal
 import sys
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -157,7 +161,50 @@ SuiteArg = Annotated[Path, typer.Argument(metavar="SUITE", help="Suite YAML, e.g
                                           autocompletion=_complete_suites)]
 
 
+@dataclass(frozen=True)
+class Execution:
+    """The trailing options of every command that executes runs (`run`, `ablate`), declared once: the command
+    function takes them as one keyword-only `execution` argument and `executes` puts them on its signature."""
+
+    set_: list[str] | None = None
+    dry_run: bool = False
+    force: bool = False
+    backend: str | None = None
+    ray_address: str | None = None
+    download: bool = False
+    log: str | None = None
+    video: bool = False
+    wait: bool = False
+
+    def load(self, suite_file: Path):
+        """The suite with --set, --log and --video applied."""
+        return api.load_suite(suite_file, self.set_ or [], log=self.log, video=self.video)
+
+
+EXECUTION_OPTIONS = {"set_": SetOpt, "dry_run": DryOpt, "force": ForceOpt, "backend": BackendOpt,
+                     "ray_address": RayOpt, "download": DownloadOpt, "log": LogOpt, "video": VideoOpt,
+                     "wait": WaitOpt}
+
+
+def executes(command: Callable[..., None]) -> Callable[..., None]:
+    """Give `command` the Execution options, after its own (typer reads the signature set here)."""
+    own = [p for name, p in inspect.signature(command).parameters.items() if name != "execution"]
+    shared = [inspect.Parameter(name, inspect.Parameter.POSITIONAL_OR_KEYWORD, annotation=annotation,
+                                default=getattr(Execution, name)) for name, annotation in EXECUTION_OPTIONS.items()]
+
+    @functools.wraps(command)
+    def wrapper(**kwargs: Any) -> None:
+        execution = Execution(**{name: kwargs.pop(name) for name in EXECUTION_OPTIONS})
+        command(**kwargs, execution=execution)
+
+    wrapper.__signature__ = inspect.Signature(own + shared)  # type: ignore[attr-defined]
+    wrapper.__annotations__ = {**{k: v for k, v in command.__annotations__.items() if k != "execution"},
+                               **EXECUTION_OPTIONS}
+    return wrapper
+
+
 @app.command(epilog=EXIT_CODES)
+@executes
 def run(
     suite_file: SuiteArg,
     seeds: SeedsOpt = None,
@@ -166,15 +213,8 @@ def run(
                                                  "variants.")] = None,
     workers: WorkersOpt = None,
     out: OutOpt = Path("results"),
-    set_: SetOpt = None,
-    dry_run: DryOpt = False,
-    force: ForceOpt = False,
-    backend: BackendOpt = None,
-    ray_address: RayOpt = None,
-    download: DownloadOpt = False,
-    log: LogOpt = None,
-    video: VideoOpt = False,
-    wait: WaitOpt = False,
+    *,
+    execution: Execution,
 ) -> None:
     """Run a suite: every task x variant x seed, skipping runs that already finished.
 
@@ -182,13 +222,13 @@ def run(
     trained again: in its own folder it is skipped, in another folder it is reused (copied in). A run that
     another process is still running is left to it and reported (exit 3), or followed with --wait.
     """
-    suite = api.load_suite(suite_file, set_ or [], log=log, video=video)
+    suite = execution.load(suite_file)
     runs = api.plan(suite, out, seeds=seeds, tasks=_csv(tasks), variants=_csv(variants))
-    _execute(suite, runs, out, dry_run=dry_run, force=force, workers=workers, backend=backend,
-             ray_address=ray_address, download=download, wait=wait, suite_file=suite_file)
+    _execute(suite, runs, out, execution, workers=workers, suite_file=suite_file)
 
 
 @app.command(epilog=EXIT_CODES)
+@executes
 def ablate(
     factor: Annotated[list[str], typer.Option("--factor", metavar="NAME", help="Factor to ablate (repeat for a "
                                               "grid); see `rlpd factors`.", autocompletion=_complete_factors)],
@@ -204,15 +244,8 @@ def ablate(
     out: Annotated[Path, typer.Option("--out", metavar="DIR", help="Results root; ablation runs land in "
                                       "OUT/ablations/<factor>/<suite>/<task>/<variant>/ (a run id finished "
                                       "anywhere under OUT is reused).")] = Path("results"),
-    set_: SetOpt = None,
-    dry_run: DryOpt = False,
-    force: ForceOpt = False,
-    backend: BackendOpt = None,
-    ray_address: RayOpt = None,
-    download: DownloadOpt = False,
-    log: LogOpt = None,
-    video: VideoOpt = False,
-    wait: WaitOpt = False,
+    *,
+    execution: Execution,
 ) -> None:
     """Ablate paper factors on a suite: each level becomes a variant of the suite's base agent.
 
@@ -224,24 +257,26 @@ def ablate(
     if suite_arg is not None and suite_file is not None and suite_arg != suite_file:
         raise UsageError(f"two suites given: {suite_arg} and --suite {suite_file}", hint="give one of them")
     chosen = suite_arg or suite_file or QUICKSTART
-    suite = api.load_suite(chosen, set_ or [], log=log, video=video)
+    suite = execution.load(chosen)
     runs = api.plan_ablation(suite, factor, levels or [], out, seeds=seeds, tasks=_csv(tasks))
-    _execute(suite, runs, out, dry_run=dry_run, force=force, workers=workers, backend=backend,
-             ray_address=ray_address, download=download, wait=wait, suite_file=chosen)
+    _execute(suite, runs, out, execution, workers=workers, suite_file=chosen)
 
 
-def _execute(suite, runs, out: Path, *, suite_file: Path | None = None, **kw) -> None:
+def _execute(suite, runs, out: Path, execution: Execution, *, workers: int | None,
+             suite_file: Path | None = None) -> None:
     """Run (or, with dry_run, show) `runs`; `out` is the results root, searched for reusable runs."""
     folder = runs[0].run_dir.path.parents[2] if runs else out / suite.name  # OUT[/ablations/F]/<suite>
-    if kw.pop("dry_run"):
-        table, notes = api.dry_run(suite, runs, out, force=kw["force"], download=kw["download"],
-                                   workers=kw["workers"], backend=kw["backend"], suite_file=suite_file)
+    e = execution
+    if e.dry_run:
+        table, notes = api.dry_run(suite, runs, out, force=e.force, download=e.download, workers=workers,
+                                   backend=e.backend, suite_file=suite_file)
         show(console, table)
         for note in notes:
             console.print(note, highlight=False)
         return
     command = "rlpd " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    result = api.execute(suite, runs, out, console=console, **kw)
+    result = api.execute(suite, runs, out, console=console, force=e.force, workers=workers, backend=e.backend,
+                         ray_address=e.ray_address, download=e.download, wait=e.wait)
     console.print()
     show(console, api.summary_table(result))
     report_cmd = f"rlpd report {shlex.quote(str(folder))}"

@@ -4,7 +4,7 @@ Three kinds, each a frozen dataclass that names its dataset id, its short name a
 it; `rlpd_cli.datagen` writes them (`datagen.write(spec)`), the task registry and the dataset store read them:
 
 - `EmbeddedDataset`: PointMaze data of a scripted expert (datagen/mazes.py), `rlpd/pointmaze-<maze>-<kind>-v0`;
-- `LocomotionDataset`: D4RL-style levels of a MuJoCo body (datagen/locomotion.py), `rlpd/<body>/<level>-v0`,
+- `LocomotionDataset`: D4RL-style levels of a MuJoCo body (datagen/locomotion.py), `rlpd/<body>/<level>-v<N>`,
   rolled out from the behaviour policies shipped in `rlpd_cli/data/policies/` (datagen/behaviour.py trains them);
 - `PixelDataset`: V-D4RL-format pixel data of a dm_control task (datagen/pixels.py),
   `rlpd-vd4rl/<domain_task>/<level>`, from the state policies shipped in `rlpd_cli/data/dmc_policies/`.
@@ -17,8 +17,9 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from rlpd_cli.data.vd4rl import GENERATED_ROOT, episode_files, vd4rl_folders
 from rlpd_cli.envs.mazes import POINTMAZE_EVAL_MAPS
@@ -93,10 +94,26 @@ def read_record(policy_dir: Path, body: str) -> dict[str, Any]:
     return json.loads(path.read_text())
 
 
+class RolledOut:
+    """What the datasets rolled out from behaviour policies share: the name `<PREFIX><source>-<level>-gen`,
+    which is also the registered task that trains on them."""
+
+    PREFIX: ClassVar[str] = ""
+    SOURCE: ClassVar[str]  # the field that names what the policies act in (a body, a dm_control task)
+    level: str
+
+    @property
+    def name(self) -> str:
+        return f"{self.PREFIX}{getattr(self, self.SOURCE)}-{self.level}-gen"
+
+    task = name  # the registered task that trains on it has the dataset's name
+
+
 @dataclass(frozen=True)
-class LocomotionDataset:
+class LocomotionDataset(RolledOut):
     """A generated D4RL-style dataset: `level` of `body`, from the behaviour policies in `policy_dir`."""
 
+    SOURCE: ClassVar[str] = "body"
     body: str
     level: str  # random | medium | medium-replay | expert | medium-expert | expert-narrow
     size: int  # transitions per rolled-out part (episodes for expert-narrow); medium-replay: the whole buffer
@@ -105,15 +122,21 @@ class LocomotionDataset:
 
     @property
     def dataset_id(self) -> str:
-        return f"rlpd/{self.body}/{self.level}-v0"
+        return f"rlpd/{self.body}/{self.level}-v{self.version}"
 
-    @property
-    def name(self) -> str:
-        return f"{self.body}-{self.level}-gen"
+    @cached_property
+    def version(self) -> int:
+        """The data's version: its policies' record says it (DATA_VERSION when they were trained; policies
+        trained before the field existed, or none in place, are version 0)."""
+        path = record_path(self.policy_dir, self.body)
+        return int(json.loads(path.read_text()).get("dataset_version", 0)) if path.exists() else 0
 
-    task = name  # the registered task that trains on it has the dataset's name
 
-
+# The version `rlpd data train-behaviour` writes into the policies' record, and so into the dataset ids of the
+# data rolled out from them (rlpd/<body>/<level>-v<N>). 0: the he_normal-init policies shipped until issue 24;
+# 1: retrained with the official xavier_uniform init. A remade dataset is a new id: the Minari store never
+# serves the old data for it, and a run on it is a new run (RunSpec.data).
+DATA_VERSION = 1
 DATASET_SIZE = 100_000  # transitions of random / medium / expert (D4RL: 1M; seconds to roll out here)
 NARROW_EPISODES = 15
 
@@ -128,10 +151,9 @@ def generated_datasets() -> dict[str, LocomotionDataset]:
     expert data (NARROW_EPISODES episodes of the expert)."""
     out = {}
     for body in shipped_bodies():
-        for level in LEVELS:
-            out[f"rlpd/{body}/{level}-v0"] = LocomotionDataset(body, level, DATASET_SIZE)
-        narrow = LocomotionDataset(body, "expert-narrow", NARROW_EPISODES)
-        out[narrow.dataset_id] = narrow
+        for spec in (*(LocomotionDataset(body, level, DATASET_SIZE) for level in LEVELS),
+                     LocomotionDataset(body, "expert-narrow", NARROW_EPISODES)):
+            out[spec.dataset_id] = spec
     return out
 
 
@@ -189,7 +211,7 @@ PIXEL_BODIES: dict[str, PixelBody] = {b.task: b for b in (
 
 
 @dataclass(frozen=True)
-class PixelDataset:
+class PixelDataset(RolledOut):
     """`level` of the dm_control `env` task from pixels, rolled out from the behaviour policies."""
 
     env: str  # dm_control DOMAIN-TASK, e.g. cartpole-swingup
@@ -204,11 +226,8 @@ class PixelDataset:
     def dataset_id(self) -> str:
         return f"{GENERATED_ROOT}/{self.env.replace('-', '_')}/{self.level}"
 
-    @property
-    def name(self) -> str:
-        return f"dmc-{self.env}-{self.level}-gen"
-
-    task = name  # the registered task that trains on it has the dataset's name
+    PREFIX: ClassVar[str] = "dmc-"
+    SOURCE: ClassVar[str] = "env"
 
     def target(self, datasets_root: Path) -> Path:
         """The 64px folder in the store whose root is `datasets_root`."""

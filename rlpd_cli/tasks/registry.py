@@ -60,6 +60,7 @@ from typing import Any, Protocol
 
 from rlpd_cli.data.catalogue import (
     BODIES,
+    EMBEDDED,
     POINTMAZE_ENV_IDS,
     POINTMAZE_HORIZONS,
     eval_env_kwargs,
@@ -69,7 +70,7 @@ from rlpd_cli.data.catalogue import (
     read_record,
 )
 from rlpd_cli.envs.mazes import ANTMAZE_EVAL_MAPS
-from rlpd_cli.errors import TaskError
+from rlpd_cli.errors import DatasetError, TaskError
 from rlpd_cli.tasks.task import Task
 
 
@@ -115,13 +116,9 @@ LOCOMOTION_DATASETS = ("random", "medium", "medium-replay", "medium-expert")
 _MINARI_LOCOMOTION = {"random": ("simple",), "medium": ("medium",), "medium-replay": None,
                       "medium-expert": ("medium", "expert")}
 
-POINTMAZE_TASKS = {  # task -> (maze, embedded dataset id)
-    "pointmaze-umaze": ("umaze", "rlpd/pointmaze-umaze-diverse-v0"),
-    "pointmaze-medium": ("medium", "rlpd/pointmaze-medium-diverse-v0"),
-    "pointmaze-large": ("large", "rlpd/pointmaze-large-diverse-v0"),
-    "pointmaze-umaze-expert": ("umaze", "rlpd/pointmaze-umaze-expert-v0"),
-    "pointmaze-medium-expert": ("medium", "rlpd/pointmaze-medium-expert-v0"),
-}
+# task -> (maze, embedded dataset id): pointmaze-umaze trains on the diverse data, pointmaze-umaze-expert on
+# the expert demonstrations (the catalogue's EMBEDDED, one task per dataset)
+POINTMAZE_TASKS = {d.task: (d.maze, d.dataset_id) for d in EMBEDDED.values()}
 
 
 def _generated_tasks() -> dict[str, tuple[str, str]]:
@@ -133,6 +130,26 @@ VD4RL_ENVS = {"walker-walk": "walker_walk", "cheetah-run": "cheetah_run", "human
 VD4RL_LEVELS = {"random": "random", "medium-replay": "medium_replay", "medium": "medium",
                 "medium-expert": "medium_expert", "expert": "expert"}
 DMC_HORIZON = 500  # every dm_control suite task: 1000 control steps at action repeat 2
+
+
+def remade_data(entry: TaskEntry | str) -> str | None:
+    """The dataset id of a registered generated task whose data was remade (version >= 1, see
+    catalogue.DATA_VERSION), which then enters its runs' ids (RunSpec.data); None for every other task."""
+    name = entry if isinstance(entry, str) else None if entry.is_custom else entry.name
+    spec = next((d for d in generated_datasets().values() if d.task == name), None)
+    return spec.dataset_id if spec is not None and spec.version >= 1 else None
+
+
+def check_planned_data(entry: TaskEntry, planned: str | None) -> None:
+    """A run planned on other data than the behaviour policies in place make now is refused, not trained on
+    the new data under its old run id."""
+    now = remade_data(entry)
+    if now != planned:
+        raise DatasetError(
+            f"this run of {entry.name} was planned on {planned or 'its version-0 data'}; the behaviour policies "
+            f"in place now make {now or 'version-0 data'}",
+            hint="plan it again with the same `rlpd run` command: a run on the new data gets its own run id "
+                 "(the old run dir is kept)")
 
 
 def _vd4rl_names() -> list[str]:
