@@ -12,6 +12,7 @@ from rlpd_cli.agents.config import resolve_agent
 from rlpd_cli.errors import SuiteError
 from rlpd_cli.results import RunDir, run_dir_for
 from rlpd_cli.specs import RunSpec, Suite, resolve_budget, seed_list, split_variant
+from rlpd_cli.tasks import remade_data
 
 # A variant: agent field overrides, plus the ablation factor levels it stands for (empty for plain variants).
 Variant = tuple[dict[str, Any], dict[str, str]]
@@ -55,6 +56,7 @@ def plan_suite(
     seeds_to_run = suite.seed_list if seeds is None else seed_list(seeds)
     runs = []
     for entry in entries:
+        data = remade_data(entry)
         for name in chosen_variants:
             fields, factors = table[name]
             fields, label = split_variant(fields)
@@ -62,7 +64,7 @@ def plan_suite(
             budget = resolve_budget(suite, entry, agent)
             for seed in seeds_to_run:
                 spec = RunSpec(suite=suite.name, task=entry, variant=name, seed=seed, agent=agent,
-                               budget=budget, factors=factors, logging=suite.logging, label=label)
+                               budget=budget, factors=factors, logging=suite.logging, label=label, data=data)
                 runs.append(PlannedRun(spec, RunDir(run_dir_for(out, spec))))
     return runs
 

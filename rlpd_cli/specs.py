@@ -197,6 +197,10 @@ class RunSpec(ConfigModel):
     factors: dict[str, str] = Field(default_factory=dict, description="Ablation factor -> level of this run.")
     logging: LoggingConfig = Field(default_factory=LoggingConfig, description="Trackers (not in the run id).")
     label: str | None = Field(None, description="The variant's display name in figures (variant `label:`).")
+    # Added after run ids existed: left out of the run id when unset.
+    data: str | None = Field(None, description=(
+        "The dataset id of a registered task's generated data once it was remade (rlpd/<body>/<level>-v1 and "
+        "later; set by the planner): a run on other data is another run."))
 
     @property
     def run_id(self) -> str:
@@ -210,6 +214,7 @@ class RunSpec(ConfigModel):
             "agent": hashed_fields("agent", self.agent.model_dump(mode="json")),
             "budget": hashed_fields("budget", self.budget.model_dump(mode="json")),
             "seed": self.seed,
+            **({"data": self.data} if self.data is not None else {}),
         }
         blob = json.dumps(payload, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(blob.encode()).hexdigest()[:12]

@@ -64,7 +64,7 @@ def run_worker(run_path: Path) -> int:
 def _run_locked(run_dir: RunDir, run_path: Path) -> int:
     from rlpd_cli import datagen, train
     from rlpd_cli.errors import Diverged, RlpdError
-    from rlpd_cli.tasks import get_task
+    from rlpd_cli.tasks import check_planned_data, get_task
 
     try:
         spec = run_dir.read_spec()
@@ -74,6 +74,7 @@ def _run_locked(run_dir: RunDir, run_path: Path) -> int:
         return EXIT_FAILED
     run_dir.update_status(state="running", pid=os.getpid(), error=None, warning=None, started_at=time.time())
     try:
+        check_planned_data(spec.task, spec.data)
         if spec.agent.uses_offline_data:  # the launcher made it local already; a lone worker makes it here
             datagen.ensure_dataset(get_task(spec.task))
         train.run(spec, run_dir)

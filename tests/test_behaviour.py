@@ -111,7 +111,7 @@ def test_a_run_started_before_new_agent_fields_existed_still_resumes(tiny_polici
 def test_every_level_is_a_minari_dataset_with_boundaries_and_reference_scores(tiny_policies, store, level):
     _, policies, record, _ = tiny_policies
     dataset_id = datagen.generate_from_policies("hopper", policies, level, size=300)
-    assert dataset_id == f"rlpd/hopper/{level}-v0"
+    assert dataset_id == f"rlpd/hopper/{level}-v{catalogue.DATA_VERSION}"  # the version the record says
     dataset = _load(dataset_id)
     episodes = _check_episodes(dataset, 11, 3)
     steps = sum(len(ep.rewards) for ep in episodes)
@@ -237,14 +237,14 @@ def test_generated_tasks_resolve_with_the_locomotion_preset(tiny_policies, monke
         task = get_task(name)
         level = name.split("-", 1)[1].removesuffix("-gen")
         assert task.preset == "locomotion" and task.embedded and task.horizon == 1000
-        assert task.env_id == "Hopper-v5" and task.dataset_options == ((f"rlpd/hopper/{level}-v0",),)
+        assert task.env_id == "Hopper-v5" and task.dataset_options == ((f"rlpd/hopper/{level}-v1",),)
         assert (task.ref_min_score, task.ref_max_score) == (record["ref_min_score"], record["ref_max_score"])
         agent = resolve_agent([{"preset": task.preset}])
         assert (agent.num_min_qs, agent.backup_entropy, agent.num_layers) == (2, True, 2)
     assert "d4rl" in get_task("hopper-medium").dataset  # D4RL's own names still mean D4RL's data
     from rlpd_cli.data.store import fetch_command
 
-    assert fetch_command("rlpd/hopper/medium-v0") == "`rlpd data generate hopper-medium-gen`"
+    assert fetch_command("rlpd/hopper/medium-v1") == "`rlpd data generate hopper-medium-gen`"
 
 
 def test_without_behaviour_policies_there_are_no_generated_tasks(tmp_path, monkeypatch):
@@ -295,9 +295,10 @@ def test_one_tiny_run_per_new_task_family_through_the_cli(tiny_policies, tmp_pat
 
     runs = {rd.read_spec().task.name: rd for rd in find_run_dirs(out)}
     assert set(runs) == set(families)
-    for rd in runs.values():
+    for name, rd in runs.items():
         assert rd.read_status()["state"] == "done"
-    narrow = _load("rlpd/hopper/expert-narrow-v0")  # generated on first use, before the workers started
+        assert rd.read_spec().data == f"rlpd/hopper/{name.removeprefix('hopper-').removesuffix('-gen')}-v1"
+    narrow = _load("rlpd/hopper/expert-narrow-v1")  # generated on first use, before the workers started
     assert narrow.total_episodes == catalogue.NARROW_EPISODES
 
 
@@ -312,8 +313,8 @@ def test_cli_train_behaviour_then_generate_for_your_own_env(tmp_path, store):
     generated = rlpd("data", "generate", "mycheetah", "--policies", str(policies), "--level", "expert",
                      "--size", "200", env={"COLUMNS": "200"})
     assert generated.returncode == 0, generated.stdout + generated.stderr
-    assert "rlpd/mycheetah/expert-v0" in generated.stdout and "200 transitions" in generated.stdout
-    _check_episodes(_load("rlpd/mycheetah/expert-v0"), 17, 6)
+    assert "rlpd/mycheetah/expert-v1" in generated.stdout and "200 transitions" in generated.stdout
+    _check_episodes(_load("rlpd/mycheetah/expert-v1"), 17, 6)
 
 
 def test_bad_behaviour_input_is_one_clear_error(tmp_path, store):
@@ -338,3 +339,55 @@ def test_a_stop_during_the_first_evaluation_resumes_without_logging_it_twice(tmp
     behaviour.train_behaviour("hopper", work, steps=40, eval_every=20, eval_episodes=1, start_training=40)
     assert [e["step"] for e in behaviour.read_evals(work)] == [0, 20, 40]
     assert (work / "done.json").exists()
+
+
+def _version_0_copy(policies: Path, dest: Path) -> Path:
+    """`policies` as the ones shipped before data versions existed: a record without dataset_version."""
+    shutil.copytree(policies, dest)
+    record = json.loads((dest / "hopper.json").read_text())
+    assert record.pop("dataset_version") == catalogue.DATA_VERSION == 1
+    (dest / "hopper.json").write_text(json.dumps(record))
+    return dest
+
+
+def test_remade_data_is_a_new_run_id_and_a_new_config(tiny_policies, tmp_path, monkeypatch):
+    """Retrained policies make data of a new version: its runs get new run ids (a run on the version-0 data is
+    never skipped as done for it) and the report tells the two configs apart; version-0 runs keep their ids."""
+    from rlpd_cli import api
+    from rlpd_cli.report.collect import config_id
+
+    _, policies, *_ = tiny_policies
+    suite_file = tmp_path / "s.yaml"
+    suite_file.write_text("name: v\nseeds: 1\nbudget: {steps: 100}\n"
+                          "tasks: [hopper-expert-narrow-gen, pointmaze-umaze]\n")
+
+    def plan(policy_dir: Path):
+        monkeypatch.setenv("RLPD_BEHAVIOUR_POLICIES", str(policy_dir))
+        return {r.spec.task.name: r.spec for r in api.plan(api.load_suite(suite_file, []), tmp_path / "out")}
+
+    new, old = plan(policies), plan(_version_0_copy(policies, tmp_path / "v0"))
+    assert new["hopper-expert-narrow-gen"].data == "rlpd/hopper/expert-narrow-v1"
+    assert old["hopper-expert-narrow-gen"].data is None
+    assert new["hopper-expert-narrow-gen"].run_id != old["hopper-expert-narrow-gen"].run_id
+    dumped = {k: {"run_id": s.run_id, **s.model_dump(mode="json")} for k, s in (("new", new), ("old", old))
+              for s in [s["hopper-expert-narrow-gen"]]}
+    assert config_id(dumped["new"]) != config_id(dumped["old"])
+    assert new["pointmaze-umaze"].data is None and new["pointmaze-umaze"].run_id == old["pointmaze-umaze"].run_id
+
+
+def test_a_run_planned_on_older_data_is_refused_by_its_worker(tiny_policies, tmp_path, monkeypatch):
+    """A run dir planned on the version-0 data, started after the policies were replaced, fails with one clear
+    message instead of training on the new data under the old run id."""
+    from rlpd_cli import api, worker
+
+    _, policies, *_ = tiny_policies
+    suite_file = tmp_path / "s.yaml"
+    suite_file.write_text("name: v\nseeds: 1\nbudget: {steps: 100}\ntasks: [hopper-expert-narrow-gen]\n")
+    monkeypatch.setenv("RLPD_BEHAVIOUR_POLICIES", str(_version_0_copy(policies, tmp_path / "v0")))
+    [run] = api.plan(api.load_suite(suite_file, []), tmp_path / "out")
+    run.run_dir.path.mkdir(parents=True)
+    run.run_dir.write_spec(run.spec)
+    monkeypatch.setenv("RLPD_BEHAVIOUR_POLICIES", str(policies))
+    assert worker.run_worker(run.run_dir.path) == worker.EXIT_FAILED
+    error = run.run_dir.read_status()["error"]
+    assert "planned on its version-0 data" in error and "rlpd/hopper/expert-narrow-v1" in error

@@ -55,7 +55,7 @@ from rlpd_cli import agents
 from rlpd_cli.agents.config import AgentConfig, resolve_agent
 from rlpd_cli.checkpointing import Checkpoint, LoopState
 from rlpd_cli.data.buffer import MixedSampler, ReplayBuffer
-from rlpd_cli.data.catalogue import BODIES, HORIZON, policy_path, record_path, replay_path, resolve_body
+from rlpd_cli.data.catalogue import BODIES, DATA_VERSION, HORIZON, policy_path, record_path, replay_path, resolve_body
 from rlpd_cli.envs import rollout as engine
 from rlpd_cli.errors import DatasetError
 from rlpd_cli.specs import with_legacy_values
@@ -466,7 +466,9 @@ def finalize_behaviour(work_dir: Path, policy_dir: Path, final_episodes: int = 1
     loop = json.loads((work_dir / "checkpoint" / "loop.json").read_text())
     all_evals = [e for e in read_evals(work_dir) if e["step"] <= recorded]
     record = {
-        "body": name, "env_id": env_id, "algorithm": "SAC (rlpd `sac` preset, 2x256, UTD 1, target entropy -|A|)",
+        "body": name, "env_id": env_id, "dataset_version": DATA_VERSION,
+        "algorithm": f"SAC (rlpd `sac` preset, 2x256, UTD 1, target entropy -|A|, "
+                     f"{with_legacy_values('agent', meta['agent'])['kernel_init']} init)",
         "seed": meta["seed"], "trained_steps": recorded,
         "planned_steps": meta["steps"], "finished": done is not None,
         "train_wall_time_s": loop["wall_time_s"], "cpu": _cpu_name(),

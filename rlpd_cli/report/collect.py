@@ -80,7 +80,8 @@ def config_id(spec: dict[str, Any]) -> str:
     # Fields added later are left out at their default, as in RunSpec.run_id: old and new seeds stay one config.
     agent, budget = (hashed_fields(section, spec[section]) if isinstance(spec.get(section), dict)
                      else spec.get(section) for section in ("agent", "budget"))
-    blob = json.dumps({"task": task, "agent": agent, "budget": budget},
+    data = {"data": spec["data"]} if spec.get("data") is not None else {}  # remade data: another config
+    blob = json.dumps({"task": task, "agent": agent, "budget": budget, **data},
                       sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
 

@@ -4,6 +4,6 @@ the `Task` a run trains on (`task.py`). See registry.py for every task's choices
 Import-light: `from rlpd_cli.tasks import get_task` imports no gymnasium/mujoco until a task is built.
 """
 
-from rlpd_cli.tasks.registry import get_task, list_tasks, task_names
+from rlpd_cli.tasks.registry import check_planned_data, get_task, list_tasks, remade_data, task_names
 
-__all__ = ["get_task", "list_tasks", "task_names"]
+__all__ = ["check_planned_data", "get_task", "list_tasks", "remade_data", "task_names"]
