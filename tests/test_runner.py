@@ -193,8 +193,17 @@ def ctrl_c_after_step(suite: Path, out: Path, step: int = 250, sig: signal.Signa
     `step`. Asserts the launcher exits 130; returns the command (to run it again) and the launcher's output."""
     cmd = [sys.executable, "-m", "rlpd_cli", "run", str(suite), "--out", str(out)]
     launcher = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen)
-    _wait_for(lambda: next((s for s in statuses(out).values() if s.get("step", 0) > step), None))
-    launcher.send_signal(sig)
+    running = _wait_for(lambda: next((s for s in statuses(out).values() if s.get("step", 0) > step), None))
+    # The worker is frozen from here until the launcher's stop request is pending on it, so the run cannot
+    # finish in the time the signal takes to arrive (a warm tiny run does ~500 steps/s; on a loaded machine
+    # the launcher can take longer than the rest of the run to pass the signal on).
+    os.kill(running["pid"], signal.SIGSTOP)
+    try:
+        _wait_for(lambda: _stopped(running["pid"]), timeout=60, every=0.05)  # every thread, or one takes the signal
+        launcher.send_signal(sig)
+        _wait_for(lambda: _signal_pending(running["pid"], signal.SIGINT), timeout=60, every=0.05)
+    finally:
+        os.kill(running["pid"], signal.SIGCONT)
     output, _ = launcher.communicate(timeout=120)
     assert launcher.returncode == 130, output
     return cmd, output
@@ -287,6 +296,25 @@ def test_missing_suite_file_and_missing_dataset_are_clear(tmp_path, minari_store
     assert "rlpd data download D4RL/antmaze/umaze-v1" in result.stderr
     assert "Traceback" not in result.stderr
     assert not list(find_run_dirs(tmp_path / "out"))
+
+
+def _stopped(pid: int) -> bool:
+    """Whether every thread of process `pid` is stopped (state T in /proc), or the process is gone."""
+    try:
+        return all(stat.read_text().rsplit(")", 1)[1].split()[0] in "tT"
+                   for stat in Path(f"/proc/{pid}/task").glob("*/stat"))
+    except FileNotFoundError:
+        return True
+
+
+def _signal_pending(pid: int, sig: signal.Signals) -> bool:
+    """Whether `sig` waits to be delivered to process `pid` (a stopped one keeps it pending): /proc's masks."""
+    try:
+        fields = dict(line.split(":", 1) for line in Path(f"/proc/{pid}/status").read_text().splitlines())
+    except FileNotFoundError:
+        return True  # it is gone: nothing to wait for
+    bit = 1 << (int(sig) - 1)
+    return any(int(fields[key], 16) & bit for key in ("SigPnd", "ShdPnd"))
 
 
 def _wait_for(probe, timeout: float = 240.0, every: float = 0.2):
