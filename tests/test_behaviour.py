@@ -220,6 +220,8 @@ def test_shipped_files_are_package_data_and_documented_in_the_record():
         for key in ("trained_steps", "train_wall_time_s", "cpu", "expert_return", "medium_return", "random_return",
                     "d4rl_expert_return", "medium_replay_transitions"):
             assert key in record
+        # trained with the learner as it is now (the official init), and their data carries that version
+        assert record["dataset_version"] == catalogue.DATA_VERSION and "xavier_uniform init" in record["algorithm"]
         for level in ("medium", "expert"):
             assert catalogue.policy_path(catalogue.SHIPPED_POLICY_DIR, body, level).stat().st_size < 400_000
         assert catalogue.replay_path(catalogue.SHIPPED_POLICY_DIR, body).exists()

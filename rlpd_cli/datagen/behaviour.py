@@ -27,7 +27,7 @@ it, before the expert), re-evaluates them and the uniform policy on more episode
 files `policies/<body>-{medium,expert}.msgpack`, `<body>-medium-replay.npz` and `<body>.json` (the record:
 reference scores, cost, chosen steps). Generating a dataset then only reads these files.
 
-Narrow demonstrations (`rlpd/<body>/expert-narrow-v0`, task `<body>-expert-narrow-gen`): 15 stochastic
+Narrow demonstrations (`rlpd/<body>/expert-narrow-v<N>`, task `<body>-expert-narrow-gen`): 15 stochastic
 episodes of the body's expert, 10k-15k transitions on one state manifold, the Adroit/AntMaze regime of the
 paper's Fig. 7 (few expert demonstrations, high UTD) on bodies a CPU can run. Hopper ends an episode when it
 falls, so an over-valued action off the data's manifold costs score at once; but the data must also be better
@@ -467,8 +467,7 @@ def finalize_behaviour(work_dir: Path, policy_dir: Path, final_episodes: int = 1
     all_evals = [e for e in read_evals(work_dir) if e["step"] <= recorded]
     record = {
         "body": name, "env_id": env_id, "dataset_version": DATA_VERSION,
-        "algorithm": f"SAC (rlpd `sac` preset, 2x256, UTD 1, target entropy -|A|, "
-                     f"{with_legacy_values('agent', meta['agent'])['kernel_init']} init)",
+        "algorithm": _algorithm(with_legacy_values("agent", meta["agent"])),
         "seed": meta["seed"], "trained_steps": recorded,
         "planned_steps": meta["steps"], "finished": done is not None,
         "train_wall_time_s": loop["wall_time_s"], "cpu": _cpu_name(),
@@ -488,6 +487,13 @@ def finalize_behaviour(work_dir: Path, policy_dir: Path, final_episodes: int = 1
     for e in [env, *envs]:
         e.close()
     return record
+
+
+def _algorithm(agent: dict[str, Any]) -> str:
+    """The record's one-line description of the behaviour learner."""
+    entropy = "-|A|/2" if agent["target_entropy"] is None else f"{agent['target_entropy']:g}"
+    return (f"SAC (rlpd `sac` preset, {agent['num_layers']}x{agent['hidden_dim']}, UTD {agent['utd']}, "
+            f"target entropy {entropy}, {agent['kernel_init']} init)")
 
 
 def _write_medium_replay(stream_file: Path, path: Path, medium_step: int) -> int:
