@@ -371,9 +371,15 @@ def backend_names() -> tuple[str, ...]:
 
 def config_reference() -> dict[str, list[dict[str, Any]]]:
     """What `rlpd config --format json` prints: {"fields": every agent.* field, "budget": every budget.* field
-    (each {field, default, meaning}), "presets": [{preset, fields}] (domain presets, algorithms, IQL's official
-    per-domain configs)}."""
-    from rlpd_cli.agents.config import ALGO_PRESETS, DOMAIN_PRESETS, IQL_DOMAIN_PRESETS, AgentConfig
+    (each {field, default, meaning}), "presets": [{preset, fields}] (domain presets, algorithms, IQL's and
+    Cal-QL's official per-domain configs)}."""
+    from rlpd_cli.agents.config import (
+        ALGO_PRESETS,
+        CALQL_DOMAIN_PRESETS,
+        DOMAIN_PRESETS,
+        IQL_DOMAIN_PRESETS,
+        AgentConfig,
+    )
     from rlpd_cli.specs import Budget
 
     fields = [{"field": name, "default": f.default, "meaning": f.description or ""}
@@ -385,6 +391,8 @@ def config_reference() -> dict[str, list[dict[str, Any]]]:
                for name, values in table.items()]
     presets += [{"preset": f"algo: iql_finetune + preset: {name} (official IQL configs)", "fields": values}
                 for name, values in IQL_DOMAIN_PRESETS.items()]
+    presets += [{"preset": f"algo: calql + preset: {name} (official Cal-QL scripts)", "fields": values}
+                for name, values in CALQL_DOMAIN_PRESETS.items()]
     return {"fields": fields, "budget": budget, "presets": presets}
 
 

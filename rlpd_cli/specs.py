@@ -29,7 +29,9 @@ from rlpd_cli.tasks.registry import task_names, task_uses_pixels
 # TaskEntry fields here; tests/test_specs.py and tests/test_pixels.py pin the ids of fixed RunSpecs.
 HASH_OMIT_AT_DEFAULT: dict[str, tuple[str, ...]] = {
     "agent": ("expectile", "awr_beta", "awr_max_weight", "value_lr", "actor_dropout", "actor_lr_cosine_steps",
-              "reward_return_scale", "encoder"),
+              "reward_return_scale", "encoder", "cql_alpha", "cql_n_actions", "calql_bound", "cql_max_target_backup",
+              "cql_temp", "cql_lagrange", "cql_target_action_gap", "critic_num_layers", "train_reward_scale",
+              "train_reward_bias"),
     "budget": ("pretrain_steps", "pretrain_eval_every"),
     "task": ("pixels",),
 }

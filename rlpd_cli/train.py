@@ -34,6 +34,7 @@ from rlpd_cli import agents
 from rlpd_cli.checkpointing import Checkpoint, LoopState, check_finite
 from rlpd_cli.data import MixedSampler
 from rlpd_cli.data.pixels import replay_buffer_for
+from rlpd_cli.data.returns import mc_returns
 from rlpd_cli.results import RunDir
 from rlpd_cli.specs import RunSpec
 from rlpd_cli.tasks.registry import get_task
@@ -78,7 +79,8 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
             # gradient steps on the offline data alone, logged at step - pretrain_steps; step 0 is online's
             loop.run(Phase(pre_total, pretrain=True, utd=cfg.utd, log_every=budget.log_every,
                            eval_every=budget.pretrain_eval_every or budget.eval_every,
-                           checkpoint_every=budget.checkpoint_every, eval_at_end=False))
+                           checkpoint_every=budget.checkpoint_every, eval_at_end=False,
+                           sampler=loop.pretrain_sampler))
             run_dir.update_status(phase="online")
         loop.run(online)
     finally:
@@ -112,6 +114,7 @@ class Phase:
     eval_at_end: bool = True
     checkpoint_at_end: bool = False
     check_every: int = 1
+    sampler: Any = None  # the batches of this phase; None: the loop's sampler
 
     def logged(self, i: int) -> int:
         """The step that step i of this phase is logged at."""
@@ -192,7 +195,8 @@ class Loop:
                 if phase.env is not None:
                     obs = self._env_step(phase, i, obs)
                 if i > phase.warmup:
-                    self.agent, self.metrics = agents.update(self.agent, self.sampler.sample(self.rng, phase.utd))
+                    sampler = phase.sampler or self.sampler
+                    self.agent, self.metrics = agents.update(self.agent, sampler.sample(self.rng, phase.utd))
                     if i % phase.check_every == 0:
                         check_finite(self.metrics, phase.logged(i))
                     self.updated()
@@ -255,6 +259,13 @@ class RunLoop(Loop):
         if cfg.reward_return_scale and offline is not None:
             self.reward_factor = return_range_factor(offline.episode_returns())
             offline = offline.with_reward_scale(self.reward_factor)
+        # then r -> scale * r + bias (Cal-QL's official reward scale and bias), offline and online alike
+        self.reward_affine = None
+        if cfg.train_reward_scale != 1.0 or cfg.train_reward_bias != 0.0:
+            self.reward_affine = (np.float32(cfg.train_reward_scale), np.float32(cfg.train_reward_bias))
+            if offline is not None:
+                offline = offline.with_reward_scale(cfg.train_reward_scale, cfg.train_reward_bias)
+        mc = offline_mc_returns(task, offline, cfg.discount) if cfg.uses_mc_returns else None
         initial = offline if cfg.buffer == "initialize" else None  # SACfD: the offline data in the replay buffer
         capacity = (0 if cfg.offline_only else budget.steps) + (initial.size if initial is not None else 0)
         # pixel tasks: frames stored once, and the agent gets the (H, W, 3·S) observation shape
@@ -266,8 +277,13 @@ class RunLoop(Loop):
             buffer.extend(initial)  # sampled uniformly with the online rows
         agent, buffer, rng, state = restored or (agent, buffer, np.random.default_rng(spec.seed), LoopState())
         sampler = MixedSampler(buffer, offline if cfg.buffer == "symmetric" else None,
-                               cfg.batch_size, cfg.offline_batch_size)
+                               cfg.batch_size, cfg.offline_batch_size, mc_returns=mc)
         super().__init__(agent, buffer, sampler, rng, state, ckpt, _stop_requested)
+        # Pre-training on symmetric sampling (Cal-QL): whole batches of offline rows, the online buffer being
+        # empty; with buffer: initialize (IQL) the loop's sampler draws the offline data from the buffer.
+        self.pretrain_sampler = None
+        if cfg.pretrains and cfg.buffer == "symmetric":
+            self.pretrain_sampler = MixedSampler(buffer, offline, cfg.batch_size, cfg.batch_size, mc_returns=mc)
         # Rows logged after the restored step (or by a start that left no checkpoint) will be produced again;
         # during pre-training the logged step is pretrain_step - pretrain_steps (negative).
         pre_total = budget.pretrain_steps if cfg.pretrains else 0
@@ -291,6 +307,9 @@ class RunLoop(Loop):
         self.episodes.step(float(reward), info)
         # Bootstrap through time limits: mask is 0 only on a true termination.
         reward = self.task.train_reward(np.float32(reward)) * np.float32(self.reward_factor)
+        if self.reward_affine is not None:
+            scale, bias = self.reward_affine
+            reward = np.float32(reward * scale) + bias if bias else np.float32(reward * scale)
         self.buffer.insert(obs, action, reward, 0.0 if terminated else 1.0, next_obs)
         if terminated or truncated:
             self.episodes.end()
@@ -324,6 +343,17 @@ class RunLoop(Loop):
         else:
             eta = (total - step) / rate if rate > 0 else None
             self.run_dir.update_status(step=step, total_steps=total, steps_per_s=rate, eta_s=eta, **now)
+
+
+def offline_mc_returns(task: Any, offline: Any, discount: float) -> np.ndarray:
+    """Monte-Carlo return-to-go of every offline transition under its training reward (Cal-QL's V_MC,
+    data/returns.py), computed here once per run from the episode boundaries (vectorized; not cached on disk).
+    Tasks scored by success (AntMaze, PointMaze, binary Adroit) are sparse: an episode that never leaves the
+    training reward of a not-yet-successful step (the transform of a raw 0) gets its infinite-horizon value."""
+    sparse = task.score in ("success", "binary")
+    neg = float(offline.reward_fn(np.zeros(1, np.float32))[0]) if sparse and offline.reward_fn else 0.0
+    return mc_returns(offline.rewards, offline.terminals, offline.episode_lengths, discount,
+                      sparse_neg=neg if sparse else None)
 
 
 def return_range_factor(returns: np.ndarray) -> float:

@@ -56,6 +56,20 @@ ALGO_PRESETS: dict[str, dict[str, Any]] = {
                      "utd": 1, "kernel_init": "he_normal"},
     # Behaviour cloning: IQL's Gaussian policy by maximum likelihood on the offline data (agents/bc.py).
     "bc": {"buffer": "initialize", "utd": 1, "kernel_init": "he_normal"},
+    # Cal-QL (Nakamoto et al. 2023; agents/calql.py): CQL on a twin-Q SAC critic without LayerNorm, pre-trained
+    # offline for budget.pretrain_steps, then fine-tuned online on 50/50 offline/online batches, one update per
+    # env step. Source: the official code github.com/nakamotoo/Cal-QL, JaxCQL/conservative_sac.py defaults
+    # (discount 0.99, policy_lr 1e-4 for the actor and the temperature, qf_lr 3e-4, soft_target_update_rate
+    # 5e-3, no entropy backup, cql_n_actions 10, importance sampling, cql_temp 1, max target backup) and
+    # conservative_sac_main.py (batch 256, mixing_ratio 0.5 in its scripts, online_utd_ratio 1, min-Q weight 5).
+    # kernel_init he_normal: the official code initialises with orthogonal(sqrt 2), of the same per-entry
+    # variance (as for IQL above).
+    # (batch 256, discount 0.99, tau 5e-3, critic lr 3e-4 and initial temperature 1 are the defaults already,
+    # so the suite's values stand.)
+    "calql": {"buffer": "symmetric", "offline_ratio": 0.5, "ensemble_size": 2, "num_min_qs": 2,
+              "critic_layer_norm": False, "utd": 1, "backup_entropy": False, "actor_lr": 1e-4, "temp_lr": 1e-4,
+              "kernel_init": "he_normal", "cql_alpha": 5.0, "cql_n_actions": 10, "cql_max_target_backup": True,
+              "calql_bound": True},
 }
 
 # IQL's per-domain hyperparameters, applied when algo is iql_finetune and `preset` names the domain.
@@ -68,9 +82,25 @@ IQL_DOMAIN_PRESETS: dict[str, dict[str, Any]] = {
     "locomotion": {"expectile": 0.7, "awr_beta": 3.0, "reward_return_scale": True},
     "adroit": {"expectile": 0.7, "awr_beta": 0.5, "actor_dropout": 0.1},
 }
+# Cal-QL's per-domain values, applied when algo is calql and `preset` names the domain. Source: the official
+# launch scripts github.com/nakamotoo/Cal-QL scripts/run_antmaze.sh (cql_min_q_weight 5, cql_lagrange with
+# target action gap 0.8, policy 256-256, qf 256-256-256-256, reward_scale 10, reward_bias -5, 1M pre-training
+# steps) and scripts/run_adroit.sh (cql_min_q_weight 1, policy 512-512, qf 512-512-512, reward_scale 10,
+# reward_bias 5, 20k pre-training steps). The official rewards are scale * r + bias on the raw dataset reward;
+# ours apply on top of the task's training reward, which is already r - 1 on AntMaze (0 -> -1, goal 1 -> 0)
+# and success - 1 on binary Adroit (the official raw Adroit-binary reward): 10 * (r - 1) + 5 = 10 * r - 5 is
+# the official AntMaze reward, 10 * (success - 1) + 5 the official Adroit one. The official code has no
+# locomotion config (its loaders raise NotImplementedError): locomotion keeps the algo preset.
+# The pre-training lengths are budgets (budget.pretrain_steps), not agent fields: the suite sets them.
+CALQL_DOMAIN_PRESETS: dict[str, dict[str, Any]] = {
+    "antmaze": {"cql_alpha": 5.0, "cql_lagrange": True, "cql_target_action_gap": 0.8, "num_layers": 2,
+                "critic_num_layers": 4, "hidden_dim": 256, "train_reward_scale": 10.0, "train_reward_bias": 5.0},
+    "adroit": {"cql_alpha": 1.0, "num_layers": 2, "critic_num_layers": 3, "hidden_dim": 512,
+               "train_reward_scale": 10.0, "train_reward_bias": 5.0},
+}
 # Algorithms with an offline pre-training phase (budget.pretrain_steps), and those that never touch the env
 # except to evaluate (budget.steps counts gradient steps for them).
-PRETRAINING_ALGOS = ("iql_finetune",)
+PRETRAINING_ALGOS = ("iql_finetune", "calql")
 OFFLINE_ONLY_ALGOS = ("bc",)
 # The algos sac.py learns: the ones ablation factors (RLPD's knobs: sampling, CDQ, LayerNorm, ...) apply to.
 SAC_FAMILY_ALGOS = tuple(a for a in ALGO_PRESETS if a not in (*PRETRAINING_ALGOS, *OFFLINE_ONLY_ALGOS))
@@ -83,11 +113,14 @@ class ConfigModel(BaseModel):
 class AgentConfig(ConfigModel):
     """Every hyperparameter of the learner. Defaults are the paper's Table 1."""
 
-    algo: Literal["rlpd", "sacfd", "sac_offline", "sac_ln_offline", "online", "sac", "iql_finetune", "bc"] = Field(
+    algo: Literal["rlpd", "sacfd", "sac_offline", "sac_ln_offline", "online", "sac", "iql_finetune", "bc",
+                  "calql"] = Field(
         "rlpd", description=(
             "Named method preset applied on top of the suite's agent (the `algo:` presets `rlpd config` lists). iql_finetune: IQL "
             "pre-trained offline for budget.pretrain_steps, then fine-tuned online (Kostrikov et al. 2022); "
-            "bc: behaviour cloning on the offline data (budget.steps counts its gradient steps)."))
+            "bc: behaviour cloning on the offline data (budget.steps counts its gradient steps); "
+            "calql: Cal-QL (Nakamoto et al. 2023), CQL with the Monte-Carlo lower bound, pre-trained offline for "
+            "budget.pretrain_steps, then fine-tuned online on 50/50 offline/online batches."))
     preset: Literal["locomotion", "antmaze", "adroit", "dmc_pixels"] | None = Field(
         None, description="Per-domain switches of the paper's Table 2 (CDQ, entropy backup, depth).")
 
@@ -127,7 +160,8 @@ class AgentConfig(ConfigModel):
     critic_lr: float = Field(3e-4, gt=0.0, le=1.0, description="Adam learning rate of the critics.")
     temp_lr: float = Field(3e-4, gt=0.0, le=1.0, description="Adam learning rate of the temperature.")
     init_temperature: float = Field(1.0, gt=0.0, le=100.0, description="Initial entropy temperature alpha.")
-    target_entropy: float | None = Field(None, description="Target entropy; None means -dim(A)/2 (Table 1).")
+    target_entropy: float | None = Field(None, description=(
+        "Target entropy; None means -dim(A)/2 (Table 1), for calql -dim(A) (the official CQL's)."))
     # Pixels (rlpd_cli/agents/encoders.py). Added after run ids existed: left out of the run id at its default.
     encoder: Literal["none", "d4pg"] = Field("none", description=(
         "Observation encoder: 'none' (state vectors) or 'd4pg' (conv trunk shared by actor and critic, "
@@ -153,6 +187,35 @@ class AgentConfig(ConfigModel):
         "IQL: multiply training rewards (offline and online) by 1000 / (max - min episode return of the "
         "dataset), as the official train_finetune.py does for locomotion."))
 
+    # Cal-QL / CQL (algo: calql; agents/calql.py). Defaults: the official JaxCQL/conservative_sac.py; `preset`
+    # applies CALQL_DOMAIN_PRESETS. Added after run ids existed: left out of the run id at their default.
+    cql_alpha: float = Field(5.0, ge=0.0, le=1000.0, description=(
+        "calql: weight of the conservative term alpha_cql * (logsumexp_a Q(s, a) - Q(s, a_data)) (official "
+        "cql_min_q_weight: 5 antmaze, 1 adroit; with cql_lagrange it multiplies the learned alpha')."))
+    cql_n_actions: int = Field(10, ge=1, le=1000, description=(
+        "calql: actions sampled per state for each of the three proposals of the logsumexp (uniform, pi(.|s), "
+        "pi(.|s')) and for the max target backup (official cql_n_actions 10)."))
+    calql_bound: bool = Field(True, description=(
+        "calql: lower-bound the policy actions' Q values inside the logsumexp by the Monte-Carlo return-to-go "
+        "of the dataset episode, max(Q(s, a_pi), V_MC(s)) (Cal-QL); false = plain CQL."))
+    cql_max_target_backup: bool = Field(False, description=(
+        "calql: the TD target takes the max over cql_n_actions policy actions at s' of the twin-Q minimum "
+        "(official default True, set by the calql preset)."))
+    cql_temp: float = Field(1.0, gt=0.0, le=100.0, description="calql: temperature of the logsumexp (official 1).")
+    cql_lagrange: bool = Field(False, description=(
+        "calql: learn a multiplier alpha' >= 0 of the conservative term so that it stays near "
+        "cql_target_action_gap (official antmaze script: true, gap 0.8)."))
+    cql_target_action_gap: float = Field(1.0, description=(
+        "calql with cql_lagrange: the gap tau the multiplier drives (logsumexp - Q(s, a_data)) to (official 0.8 "
+        "antmaze)."))
+    critic_num_layers: int | None = Field(None, ge=1, le=8, description=(
+        "calql: hidden layers of the critic; None = num_layers (official qf_arch: 4 x 256 antmaze, 3 x 512 "
+        "adroit, with a 2-layer policy)."))
+    train_reward_scale: float = Field(1.0, description=(
+        "Training rewards (offline and online) become train_reward_scale * r + train_reward_bias on top of the "
+        "task's training reward r (calql per-domain presets: the official reward_scale / reward_bias)."))
+    train_reward_bias: float = Field(0.0, description="See train_reward_scale.")
+
     @model_validator(mode="after")
     def _check(self) -> AgentConfig:
         if self.num_min_qs > self.ensemble_size:
@@ -160,8 +223,17 @@ class AgentConfig(ConfigModel):
         if self.algo == "iql_finetune" and self.num_min_qs != self.ensemble_size:
             raise ValueError(f"iql_finetune takes the minimum over all critics: num_min_qs ({self.num_min_qs}) "
                              f"must equal ensemble_size ({self.ensemble_size})")
-        if self.algo in (*PRETRAINING_ALGOS, *OFFLINE_ONLY_ALGOS) and self.buffer != "initialize":
+        if self.algo in ("iql_finetune", *OFFLINE_ONLY_ALGOS) and self.buffer != "initialize":
             raise ValueError(f"{self.algo} keeps its offline data in the replay buffer: buffer must be 'initialize'")
+        if self.algo == "calql":
+            if self.num_min_qs != self.ensemble_size:
+                raise ValueError(f"calql's target takes the minimum over all critics: num_min_qs ({self.num_min_qs}) "
+                                 f"must equal ensemble_size ({self.ensemble_size})")
+            if self.buffer != "symmetric":
+                raise ValueError("calql samples its offline rows (with their Monte-Carlo returns) from the offline "
+                                 "data: buffer must be 'symmetric'")
+            if self.encoder != "none":
+                raise ValueError("calql learns from state observations: encoder must be 'none'")
         if self.critic_dropout > 0 and not self.critic_layer_norm:
             # DroQ pairs dropout with LayerNorm; without it the combination is not the paper's Fig. 9 arm.
             raise ValueError("critic_dropout needs critic_layer_norm: true (DroQ uses dropout with LayerNorm)")
@@ -176,12 +248,18 @@ class AgentConfig(ConfigModel):
 
     @property
     def uses_offline_data(self) -> bool:
-        return self.buffer == "initialize" or self.offline_ratio > 0
+        # a pre-training algo needs its offline data even when fine-tuning keeps none of it (offline_ratio 0)
+        return self.buffer == "initialize" or self.offline_ratio > 0 or self.pretrains
 
     @property
     def pretrains(self) -> bool:
         """Has an offline pre-training phase of budget.pretrain_steps gradient steps."""
         return self.algo in PRETRAINING_ALGOS
+
+    @property
+    def uses_mc_returns(self) -> bool:
+        """Its batches carry the offline rows' Monte-Carlo return-to-go (Cal-QL's bound)."""
+        return self.algo == "calql"
 
     @property
     def offline_only(self) -> bool:
@@ -206,6 +284,8 @@ def resolve_agent(base: list[dict[str, Any]], variant: dict[str, Any] | None = N
     algo_fields = ALGO_PRESETS.get(algo, {}) if isinstance(algo, str) else {}
     if algo == "iql_finetune" and isinstance(preset, str):
         algo_fields = {**algo_fields, **IQL_DOMAIN_PRESETS.get(preset, {})}
+    if algo == "calql" and isinstance(preset, str):
+        algo_fields = {**algo_fields, **CALQL_DOMAIN_PRESETS.get(preset, {})}
     resolved: dict[str, Any] = dict(domain)
     for layer in base:
         resolved.update(layer or {})

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from rlpd_cli.agents import bc, iql, sac
+from rlpd_cli.agents import bc, calql, iql, sac
 from rlpd_cli.agents.checkpoint import CheckpointError, load_agent, save_agent
 from rlpd_cli.agents.config import AgentConfig
 from rlpd_cli.agents.kit import Learner
@@ -19,6 +19,7 @@ from rlpd_cli.agents.sac import Agent
 LEARNERS: dict[str, Learner] = {
     "iql_finetune": iql,
     "bc": bc,
+    "calql": calql,
 }
 
 

@@ -138,14 +138,22 @@ class MixedSampler:
 
     `sample(rng, utd)` draws all utd minibatches in one vectorized gather per source and returns arrays shaped
     [utd, batch_size, ...]; rows [:, :batch_size - offline_batch_size] are online, the rest offline.
+
+    `mc_returns` ([offline.size] float32, Cal-QL's Monte-Carlo return-to-go, data/returns.py): when given,
+    every batch also carries "mc_returns" [utd, batch_size]: the offline rows' own, and −inf on the online
+    rows, which have no dataset episode to take it from (a lower bound of −inf never binds: plain CQL there).
+    Without it the batches are BATCH_KEYS exactly, as every other learner reads them.
     """
 
-    def __init__(self, online: RingBuffer, offline: OfflineData | None, batch_size: int, offline_batch_size: int):
+    def __init__(self, online: RingBuffer, offline: OfflineData | None, batch_size: int, offline_batch_size: int,
+                 mc_returns: np.ndarray | None = None):
         if not 0 <= offline_batch_size <= batch_size:
             raise ValueError(f"offline_batch_size {offline_batch_size} must be in [0, batch_size={batch_size}]")
         if offline_batch_size > 0 and (offline is None or offline.size == 0):
             raise ValueError("offline_batch_size > 0 needs non-empty offline data")
-        self.online, self.offline = online, offline
+        if mc_returns is not None and (offline is None or len(mc_returns) != offline.size):
+            raise ValueError("mc_returns needs one value per offline transition")
+        self.online, self.offline, self.mc_returns = online, offline, mc_returns
         self.batch_size, self.offline_batch_size = int(batch_size), int(offline_batch_size)
         self.online_batch_size = self.batch_size - self.offline_batch_size
 
@@ -156,9 +164,13 @@ class MixedSampler:
                 raise ValueError("the online buffer is empty; collect some steps before sampling")
             idx = rng.integers(0, self.online.size, size=(utd, self.online_batch_size))
             parts.append(self.online.gather(idx))
+            if self.mc_returns is not None:
+                parts[-1]["mc_returns"] = np.full(idx.shape, -np.inf, np.float32)
         if self.offline_batch_size:
             idx = rng.integers(0, self.offline.size, size=(utd, self.offline_batch_size))
             parts.append(self.offline.gather(idx))
+            if self.mc_returns is not None:
+                parts[-1]["mc_returns"] = np.asarray(self.mc_returns[idx], np.float32)
         if len(parts) == 1:
             return parts[0]
-        return {key: np.concatenate([p[key] for p in parts], axis=1) for key in BATCH_KEYS}
+        return {key: np.concatenate([p[key] for p in parts], axis=1) for key in parts[0]}

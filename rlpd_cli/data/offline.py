@@ -167,13 +167,14 @@ class OfflineData:
         starts = np.r_[0, self._ends[:-1]]
         return np.add.reduceat(self.rewards, starts) if self.size else np.zeros(0, np.float32)
 
-    def with_reward_scale(self, factor: float) -> OfflineData:
-        """The same data with training rewards multiplied by `factor` (views, nothing copied)."""
+    def with_reward_scale(self, factor: float, bias: float = 0.0) -> OfflineData:
+        """The same data with training rewards r -> factor * r + bias (views, nothing copied)."""
         inner = self.reward_fn
 
         def scaled(raw: np.ndarray) -> np.ndarray:
             base = raw if inner is None else inner(raw)
-            return (np.asarray(base, np.float32) * np.float32(factor)).astype(np.float32)
+            out = np.asarray(base, np.float32) * np.float32(factor)
+            return (out + np.float32(bias) if bias else out).astype(np.float32)
 
         return OfflineData(self.observations, self.actions, self.raw_rewards, self.terminals, self.episode_lengths,
                            reward_fn=scaled, source=self.source)
