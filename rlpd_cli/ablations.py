@@ -109,6 +109,10 @@ _FACTORS = [
         levels={"symmetric": {"buffer": "symmetric", "offline_ratio": 0.5}, "initialize": {"buffer": "initialize"}},
         paper="Figs. 10-11",
     ),
+    # Cal-QL (issue 28): its Monte-Carlo bound on or off (off = CQL). It only acts on `algo: calql` variants;
+    # with any other learner both levels train the same agent.
+    _switch("calql_bound", "Cal-QL's Monte-Carlo lower bound max(Q, V_MC) in the CQL term; off = plain CQL "
+            "(algo: calql only).", "calql_bound", True, False, "Cal-QL (Nakamoto et al. 2023): Cal-QL vs CQL"),
 ]
 
 FACTORS: dict[str, Factor] = {f.name: f for f in _FACTORS}

@@ -4,14 +4,18 @@ in both phases."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 import pytest
+from flax import serialization
 from typer.testing import CliRunner
 
+from rlpd_cli import agents
+from rlpd_cli.ablations import factor_variants
 from rlpd_cli.agents import calql
 from rlpd_cli.agents.config import AgentConfig, resolve_agent
 from rlpd_cli.cli import app
@@ -127,6 +131,8 @@ def test_presets_give_the_official_values_and_leave_other_run_ids_alone():
     adroit = resolve_agent([], {"algo": "calql", "preset": "adroit"})
     assert (adroit.cql_alpha, adroit.hidden_dim, adroit.critic_num_layers) == (1.0, 512, 3)
     assert resolve_agent([], {"algo": "calql", "calql_bound": False}).calql_bound is False  # plain CQL
+    off = factor_variants(["calql_bound"])["calql_bound=off"][0]  # `rlpd ablate --factor calql_bound`
+    assert resolve_agent([{"algo": "calql"}], off).calql_bound is False
     with pytest.raises(ValueError, match="symmetric"):
         resolve_agent([], {"algo": "calql", "buffer": "initialize"})
     # the new fields at their defaults leave every other config's run id as it was
@@ -196,3 +202,20 @@ def test_resume_in_either_phase(tmp_path, minari_store, monkeypatch):
     ev, tr = read_logs(run_dir)
     assert list(ev["step"]) == [-40, 0, 30] and list(tr["step"]) == list(ref_tr["step"])
     assert run_dir.read_status()["step"] == 30 and not run_dir.checkpoint_dir.exists()
+
+
+def test_a_checkpoint_saved_before_the_calql_fields_existed_still_resumes(tmp_path):
+    # an unfinished RLPD run checkpointed by the previous version: its config JSON lacks the new fields
+    config = AgentConfig(hidden_dim=8, ensemble_size=2, utd=1, batch_size=8)
+    path = tmp_path / "agent.msgpack"
+    agents.save_agent(agents.create_agent(config, 3, 2, seed=0), path)
+    payload = serialization.msgpack_restore(path.read_bytes())
+    saved = json.loads(payload["config"])
+    for field in ("cql_alpha", "cql_n_actions", "calql_bound", "cql_max_target_backup", "cql_temp", "cql_lagrange",
+                  "cql_target_action_gap", "critic_num_layers", "train_reward_scale", "train_reward_bias"):
+        del saved[field]
+    payload["config"] = json.dumps(saved)
+    path.write_bytes(serialization.msgpack_serialize(payload))
+    agents.load_agent(agents.create_agent(config, 3, 2, seed=1), path)
+    with pytest.raises(agents.CheckpointError, match="different agent config"):  # a real change still refuses
+        agents.load_agent(agents.create_agent(config.model_copy(update={"hidden_dim": 4}), 3, 2, seed=1), path)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -27,6 +28,17 @@ def _plain(value):
 
 def _dims(agent: AgentState) -> list:
     return _plain([agent.obs_dim, agent.act_dim])
+
+
+def _same_config(saved: str, config: Any) -> bool:
+    """The saved config JSON is `config`: compared as configs, so a checkpoint written before an agent field
+    existed (issue 28's Cal-QL fields) still resumes when the field is at its default."""
+    if saved == config.model_dump_json():
+        return True
+    try:
+        return type(config).model_validate_json(saved) == config
+    except ValueError:
+        return False
 
 
 def save_agent(agent: AgentState, path: Path) -> None:
@@ -53,8 +65,7 @@ def load_agent(template: AgentState, path: Path) -> AgentState:
         raise CheckpointError(f"{path}: cannot read agent checkpoint ({exc})") from None
     if not isinstance(payload, dict) or payload.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"{path}: not an agent checkpoint of format {FORMAT_VERSION}")
-    if payload["config"] != template.config.model_dump_json() or \
-            _plain(payload["dims"]) != _dims(template):
+    if not _same_config(payload["config"], template.config) or _plain(payload["dims"]) != _dims(template):
         raise CheckpointError(f"{path}: saved with a different agent config or obs/act dims",
                               hint="resume with the run's own run.json, or start a new run")
     agent = serialization.from_state_dict(template, payload["state"])
