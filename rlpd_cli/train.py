@@ -12,8 +12,9 @@ Algorithm 1 of the paper, with the batch composition decided by the sampler:
                    if t > start_training:  one jitted update = UTD critic steps + actor + temperature,
                                            on batches of round(ratio·N) offline and the rest online rows
 
-Algorithms that pre-train (IQL + fine-tuning) first take budget.pretrain_steps gradient steps on the offline
-data alone (their replay buffer holds nothing else yet), logged at steps −pretrain_steps … −1, then the
+Algorithms that pre-train (IQL + fine-tuning, Cal-QL) first take budget.pretrain_steps gradient steps on the
+offline data alone (IQL's replay buffer holds nothing else yet; Cal-QL's symmetric sampler draws whole
+batches of offline rows then, `RunLoop.pretrain_sampler`), logged at steps −pretrain_steps … −1, then the
 online loop starts at step 0. Offline-only algorithms (BC) never step the env: each loop step is a gradient
 step on the offline data, and evaluation is their only env contact.
 """
