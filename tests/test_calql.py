@@ -208,7 +208,8 @@ def test_a_checkpoint_saved_before_the_calql_fields_existed_still_resumes(tmp_pa
     # an unfinished RLPD run checkpointed by the previous version: its config JSON lacks the new fields
     config = AgentConfig(hidden_dim=8, ensemble_size=2, utd=1, batch_size=8)
     path = tmp_path / "agent.msgpack"
-    agents.save_agent(agents.create_agent(config, 3, 2, seed=0), path)
+    saved_agent = agents.create_agent(config, 3, 2, seed=0)
+    agents.save_agent(saved_agent, path)
     payload = serialization.msgpack_restore(path.read_bytes())
     saved = json.loads(payload["config"])
     for field in ("cql_alpha", "cql_n_actions", "calql_bound", "cql_max_target_backup", "cql_temp", "cql_lagrange",
@@ -216,6 +217,7 @@ def test_a_checkpoint_saved_before_the_calql_fields_existed_still_resumes(tmp_pa
         del saved[field]
     payload["config"] = json.dumps(saved)
     path.write_bytes(serialization.msgpack_serialize(payload))
-    agents.load_agent(agents.create_agent(config, 3, 2, seed=1), path)
+    template = agents.create_agent(config, 3, 2, seed=1)
+    np.testing.assert_array_equal(agents.load_agent(template, path).rng, saved_agent.rng)  # seed 0's, not 1's
     with pytest.raises(agents.CheckpointError, match="different agent config"):  # a real change still refuses
-        agents.load_agent(agents.create_agent(config.model_copy(update={"hidden_dim": 4}), 3, 2, seed=1), path)
+        agents.load_agent(template.replace(config=config.model_copy(update={"hidden_dim": 4})), path)
