@@ -71,8 +71,12 @@ def compare(a: Path, b: Path) -> int:
         for csv in ("eval.csv", "train.csv"):
             x, y = (pd.read_csv(r[key] / csv) for r in (runs_a, runs_b))
             cols = [c for c in x.columns if c not in TIMING]
-            same = list(x.columns) == list(y.columns) and len(x) == len(y) and x[cols].equals(y[cols])
-            print(f"{key}/{csv}: {len(x)} rows, {len(cols)} columns {'equal' if same else 'DIFFER'}")
+            # columns a later release added, empty in every row (another learner's metrics), are not a difference
+            added = [c for c in y.columns if c not in x.columns and y[c].isna().all()]
+            same = (list(x.columns) == [c for c in y.columns if c not in added] and len(x) == len(y)
+                    and x[cols].equals(y[cols]))
+            note = f" (the second adds {len(added)} empty columns: {', '.join(added)})" if added else ""
+            print(f"{key}/{csv}: {len(x)} rows, {len(cols)} columns {'equal' if same else 'DIFFER'}{note}")
             if not same:
                 bad += 1
                 diff = [c for c in cols if c in y.columns and not x[c].equals(y[c])]
