@@ -189,25 +189,22 @@ class AgentConfig(ConfigModel):
 
     # Cal-QL / CQL (algo: calql; agents/calql.py). Defaults: the official JaxCQL/conservative_sac.py; `preset`
     # applies CALQL_DOMAIN_PRESETS. Added after run ids existed: left out of the run id at their default.
-    cql_alpha: float = Field(5.0, ge=0.0, le=1000.0, description=(
-        "calql: weight of the conservative term alpha_cql * (logsumexp_a Q(s, a) - Q(s, a_data)) (official "
-        "cql_min_q_weight: 5 antmaze, 1 adroit; with cql_lagrange it multiplies the learned alpha')."))
-    cql_n_actions: int = Field(10, ge=1, le=1000, description=(
-        "calql: actions sampled per state for each of the three proposals of the logsumexp (uniform, pi(.|s), "
-        "pi(.|s')) and for the max target backup (official cql_n_actions 10)."))
     calql_bound: bool = Field(True, description=(
         "calql: lower-bound the policy actions' Q values inside the logsumexp by the Monte-Carlo return-to-go "
         "of the dataset episode, max(Q(s, a_pi), V_MC(s)) (Cal-QL); false = plain CQL."))
+    cql_alpha: float = Field(5.0, ge=0.0, le=1000.0, description=(
+        "calql: weight of the conservative term alpha_cql * (logsumexp_a Q(s, a) - Q(s, a_data)) (official "
+        "cql_min_q_weight: 5 antmaze, 1 adroit; with cql_lagrange it multiplies the learned alpha')."))
+    # official antmaze script: cql_lagrange true, cql_target_action_gap 0.8
+    cql_lagrange: bool = Field(False, description="calql: learn a multiplier >= 0 of the term to hold the gap below.")
+    cql_target_action_gap: float = Field(1.0, description="calql, cql_lagrange: logsumexp - Q(s, a_data) is driven to it.")
+    cql_n_actions: int = Field(10, ge=1, le=1000, description=(
+        "calql: actions sampled per state for each of the three proposals of the logsumexp (uniform, pi(.|s), "
+        "pi(.|s')) and for the max target backup (official cql_n_actions 10)."))
     cql_max_target_backup: bool = Field(False, description=(
         "calql: the TD target takes the max over cql_n_actions policy actions at s' of the twin-Q minimum "
         "(official default True, set by the calql preset)."))
     cql_temp: float = Field(1.0, gt=0.0, le=100.0, description="calql: temperature of the logsumexp (official 1).")
-    cql_lagrange: bool = Field(False, description=(
-        "calql: learn a multiplier alpha' >= 0 of the conservative term so that it stays near "
-        "cql_target_action_gap (official antmaze script: true, gap 0.8)."))
-    cql_target_action_gap: float = Field(1.0, description=(
-        "calql with cql_lagrange: the gap tau the multiplier drives (logsumexp - Q(s, a_data)) to (official 0.8 "
-        "antmaze)."))
     critic_num_layers: int | None = Field(None, ge=1, le=8, description=(
         "calql: hidden layers of the critic; None = num_layers (official qf_arch: 4 x 256 antmaze, 3 x 512 "
         "adroit, with a 2-layer policy)."))
