@@ -54,22 +54,26 @@ def _compile_cache(request, tmp_path_factory):
     tests start, never the user's ~/.cache/rlpd/xla: .pytest_cache/d/rlpd-xla, kept from one `pytest` to the
     next, so a contributor's next run loads the programs instead of compiling them (`pytest --cache-clear`
     starts cold, as CI's clean clone does); without pytest's cache plugin, a fresh folder for this session."""
-    from rlpd_cli.agents.xla_flags import apply_compile_cache
+    from rlpd_cli.agents.xla_flags import COMPILE_CACHE_MAX_BYTES, apply_compile_cache
 
     cache = getattr(request.config, "cache", None)
     if cache is not None:
         path = cache.mkdir("rlpd-xla")
     else:
         path = made_once(tmp_path_factory, "xla_cache", lambda path: None)
-    names = ("RLPD_COMPILE_CACHE", "JAX_COMPILATION_CACHE_DIR", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS")
+    names = ("RLPD_COMPILE_CACHE", "JAX_COMPILATION_CACHE_DIR", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS",
+             "JAX_COMPILATION_CACHE_MAX_SIZE")
     previous = {name: os.environ.get(name) for name in names}
     os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)  # a user's own cache stays out of the tests
     os.environ["RLPD_COMPILE_CACHE"] = str(path)
     host_dir = apply_compile_cache()
     # The same folder for the scripts the tests start that turn on no cache themselves (benchmarks/): JAX reads
-    # these two at import.
+    # these at import. The size limit too: a process without one writes entries without their access-time
+    # file, and every process with one (ours) then fails to write any entry to the folder (JAX's LRU eviction
+    # reads every entry's access time).
     os.environ["JAX_COMPILATION_CACHE_DIR"] = str(host_dir)
     os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
+    os.environ["JAX_COMPILATION_CACHE_MAX_SIZE"] = str(COMPILE_CACHE_MAX_BYTES)
     yield
     for name, value in previous.items():
         if value is None:
