@@ -310,7 +310,7 @@ class RunLoop(Loop):
         reward = self.task.train_reward(np.float32(reward)) * np.float32(self.reward_factor)
         if self.reward_affine is not None:
             scale, bias = self.reward_affine
-            reward = np.float32(reward * scale) + bias if bias else np.float32(reward * scale)
+            reward = reward * scale + bias  # float32 throughout (reward, scale and bias are np.float32)
         self.buffer.insert(obs, action, reward, 0.0 if terminated else 1.0, next_obs)
         if terminated or truncated:
             self.episodes.end()
