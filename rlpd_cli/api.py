@@ -391,8 +391,8 @@ def config_reference() -> dict[str, list[dict[str, Any]]]:
                for name, values in table.items()]
     presets += [{"preset": f"algo: iql_finetune + preset: {name} (official IQL configs)", "fields": values}
                 for name, values in IQL_DOMAIN_PRESETS.items()]
-    presets += [{"preset": f"algo: calql + preset: {name} (official Cal-QL scripts)", "fields": values}
-                for name, values in CALQL_DOMAIN_PRESETS.items()]
+    presets += [{"preset": f"algo: calql or wsrl + preset: {name} (official Cal-QL and WSRL scripts)",
+                 "fields": values} for name, values in CALQL_DOMAIN_PRESETS.items()]
     return {"fields": fields, "budget": budget, "presets": presets}
 
 

@@ -81,16 +81,19 @@ class Checkpoint:
 
     def load(self, agent: Any, buffer: RingBuffer, path: Path | None = None
              ) -> tuple[Any, RingBuffer, np.random.Generator, LoopState]:
-        """Load one checkpoint directory (the newest by default). Raises whatever reading it raises."""
+        """Load one checkpoint directory (the newest by default). Raises whatever reading it raises.
+
+        `agent`: the template the saved agent restores into, or a function of the saved LoopState that makes
+        it (a learner whose phases have different agents: WSRL's pre-training and fine-tuning)."""
         where = Path(path) if path is not None else self.path
         meta = json.loads((where / "loop.json").read_text())
-        agent = agents.load_agent(agent, where / "agent.msgpack")
-        buffer = buffer.load(where / "buffer.npz")
-        rng = np.random.default_rng()
-        rng.bit_generator.state = meta["rng"]
         state = LoopState(step=int(meta["step"]), episodes=int(meta["episodes"]),
                           wall_time_s=float(meta["wall_time_s"]), last_score=meta.get("last_score"),
                           pretrain_step=int(meta.get("pretrain_step", 0)))
+        agent = agents.load_agent(agent(state) if callable(agent) else agent, where / "agent.msgpack")
+        buffer = buffer.load(where / "buffer.npz")
+        rng = np.random.default_rng()
+        rng.bit_generator.state = meta["rng"]
         return agent, buffer, rng, state
 
     def load_latest(self, agent: Any, buffer: RingBuffer, warn: Callable[[str], None] = print

@@ -31,8 +31,8 @@ HASH_OMIT_AT_DEFAULT: dict[str, tuple[str, ...]] = {
     "agent": ("expectile", "awr_beta", "awr_max_weight", "value_lr", "actor_dropout", "actor_lr_cosine_steps",
               "reward_return_scale", "encoder", "cql_alpha", "cql_n_actions", "calql_bound", "cql_max_target_backup",
               "cql_temp", "cql_lagrange", "cql_target_action_gap", "critic_num_layers", "train_reward_scale",
-              "train_reward_bias"),
-    "budget": ("pretrain_steps", "pretrain_eval_every"),
+              "train_reward_bias", "wsrl_pretrain"),
+    "budget": ("pretrain_steps", "pretrain_eval_every", "warmup_steps"),
     "task": ("pixels",),
 }
 # Fields that came with a changed default (issue 24: the official init and decay mask). Every run made before
@@ -58,17 +58,22 @@ class Budget(ConfigModel):
         "Environment steps of online interaction (for bc, which never acts: its gradient steps)."))
     start_training: int = Field(5_000, ge=0, description=(
         "Env steps with uniform random actions before the first update (online buffer warm-up); ignored by "
-        "iql_finetune and calql (act with their pre-trained policy from step 1) and bc (never acts)."))
+        "iql_finetune and calql (act with their pre-trained policy from step 1), wsrl (budget.warmup_steps) and "
+        "bc (never acts)."))
     eval_every: int = Field(5_000, ge=1, description="Env steps between evaluations (also at step 0 and the end).")
     eval_episodes: int = Field(100, ge=1, le=10_000, description="Episodes per evaluation (paper: 100).")
     log_every: int = Field(1_000, ge=1, description="Env steps between rows of train.csv.")
     checkpoint_every: int = Field(50_000, ge=1, description=(
         "Env steps between checkpoints (for resume); gradient steps during pre-training."))
     pretrain_steps: int = Field(0, ge=0, le=100_000_000, description=(
-        "Offline gradient steps before the online phase, for algos that pre-train (iql_finetune, calql); logged at "
+        "Offline gradient steps before the online phase, for algos that pre-train (iql_finetune, calql, wsrl); logged at "
         "steps -pretrain_steps..0. Set to 0 in the resolved run of every other algo (they ignore it)."))
     pretrain_eval_every: int | None = Field(None, ge=1, description=(
         "Gradient steps between evaluations during pre-training; None means eval_every."))
+    warmup_steps: int | None = Field(None, ge=0, le=100_000_000, description=(
+        "wsrl: env steps after pre-training that act with the frozen pre-trained policy into the empty online "
+        "buffer before the first update (updates start after max(warmup_steps, online rows per batch)); None "
+        "means 5000 (the official WSRL scripts'). Set to None in the resolved run of every other algo."))
     video_every: int = Field(0, ge=0, description=(
         "Render one evaluation episode to RUN/videos/step_<n>.mp4 at every evaluation whose step is a "
         "multiple of this (1 = every evaluation; 0 = no videos). Does not change results: not in the run id."))
@@ -350,10 +355,13 @@ def _set_in_layers(field: str, suite: Suite, i: int, variant: str) -> bool:
 
 
 def resolve_budget(suite: Suite, entry: TaskEntry, agent: AgentConfig | None = None) -> Budget:
-    """The task's budget; with `agent`, pretrain_steps is 0 unless the algo pre-trains (others ignore it)."""
+    """The task's budget; with `agent`, pretrain_steps is 0 unless the algo pre-trains and warmup_steps None
+    unless it is wsrl (others ignore them)."""
     budget = Budget(**{**suite.budget.model_dump(), **entry.budget, **suite.overrides.budget})
     if agent is not None and not agent.pretrains:
         budget = budget.model_copy(update={"pretrain_steps": 0, "pretrain_eval_every": None})
+    if agent is not None and agent.algo != "wsrl":
+        budget = budget.model_copy(update={"warmup_steps": None})
     return budget
 
 

@@ -12,10 +12,11 @@ Algorithm 1 of the paper, with the batch composition decided by the sampler:
                    if t > start_training:  one jitted update = UTD critic steps + actor + temperature,
                                            on batches of round(ratio·N) offline and the rest online rows
 
-Algorithms that pre-train (IQL + fine-tuning, Cal-QL) first take budget.pretrain_steps gradient steps on the
+Algorithms that pre-train (IQL + fine-tuning, Cal-QL, WSRL) first take budget.pretrain_steps gradient steps on the
 offline data alone (IQL's replay buffer holds nothing else yet; Cal-QL's symmetric sampler draws whole
 batches of offline rows then, `RunLoop.pretrain_sampler`), logged at steps −pretrain_steps … −1, then the
-online loop starts at step 0. Offline-only algorithms (BC) never step the env: each loop step is a gradient
+online loop starts at step 0 (WSRL's with its fine-tuning learner, warm-started from the pre-trained one, and
+`online_warmup`'s steps of its frozen policy). Offline-only algorithms (BC) never step the env: each loop step is a gradient
 step on the offline data, and evaluation is their only env contact.
 """
 
@@ -32,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from rlpd_cli import agents
+from rlpd_cli.agents.config import WSRL_WARMUP_STEPS
 from rlpd_cli.checkpointing import Checkpoint, LoopState, check_finite
 from rlpd_cli.data import MixedSampler
 from rlpd_cli.data.pixels import replay_buffer_for
@@ -68,20 +70,20 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     loop = RunLoop(spec, run_dir, task, sink)
     state = loop.state
     pre_total = budget.pretrain_steps if cfg.pretrains else 0
+    warmup, warmup_acts = online_warmup(spec)
     online = Phase(budget.steps, env=loop.env, utd=cfg.utd, log_every=budget.log_every,
                    eval_every=budget.eval_every, checkpoint_every=budget.checkpoint_every,
-                   # IQL fine-tuning acts with its pre-trained policy and updates from the first env step
-                   # (official recipe); offline-only algorithms update from the first step too.
-                   warmup=0 if cfg.pretrains or cfg.offline_only else budget.start_training)
+                   warmup=warmup, warmup_acts=warmup_acts)
     run_dir.update_status(state="running", step=state.step, total_steps=budget.steps, pid=os.getpid(),
                           started_at=time.time(), run_id=spec.run_id, device=str(jax.devices()[0]))
     try:
         if pre_total and state.pretrain_step < pre_total:
             # gradient steps on the offline data alone, logged at step - pretrain_steps; step 0 is online's
-            loop.run(Phase(pre_total, pretrain=True, utd=cfg.utd, log_every=budget.log_every,
+            loop.run(Phase(pre_total, pretrain=True, utd=agents.pretraining_config(cfg).utd, log_every=budget.log_every,
                            eval_every=budget.pretrain_eval_every or budget.eval_every,
                            checkpoint_every=budget.checkpoint_every, eval_at_end=False,
                            sampler=loop.pretrain_sampler))
+            loop.agent = agents.end_pretraining(loop.agent, cfg)  # WSRL: its fine-tuning learner, warm-started
             run_dir.update_status(phase="online")
         loop.run(online)
     finally:
@@ -92,13 +94,30 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     return state
 
 
+def online_warmup(spec: RunSpec) -> tuple[int, bool]:
+    """The online phase's warm-up: (env steps before the first update, whether they act with the policy).
+
+    Uniform random actions for budget.start_training steps (RLPD, SACfD, SAC, ...); none for IQL + fine-tuning
+    and Cal-QL, which act with their pre-trained policy and update from the first env step (official recipes),
+    nor for offline-only algorithms; WSRL acts with its frozen pre-trained policy for budget.warmup_steps
+    (5,000 when unset) and updates once the online buffer also holds a batch's online rows (official rule)."""
+    cfg, budget = spec.agent, spec.budget
+    if cfg.algo == "wsrl":
+        steps = budget.warmup_steps if budget.warmup_steps is not None else WSRL_WARMUP_STEPS
+        return max(steps, cfg.batch_size - cfg.offline_batch_size), True
+    if cfg.pretrains or cfg.offline_only:
+        return 0, False
+    return budget.start_training, False
+
+
 @dataclass(frozen=True)
 class Phase:
     """One stretch of the loop: what a step does, and when the log / eval / checkpoint step acts on it.
 
     A step advances `state.step` (`state.pretrain_step` when `pretrain`: logged at pretrain_step - total, so
     pre-training ends at step 0) by one. With an `env` it is one env step, uniform actions up to `warmup`
-    and the client's `act` after; past `warmup`, one jitted update of `utd` gradient steps. A train row is
+    (the client's `act` with `warmup_acts`) and the client's `act` after; past `warmup`, one jitted update of
+    `utd` gradient steps. A train row is
     logged every `log_every` steps once there are update metrics; evaluations and checkpoints fall on
     multiples of their interval (0: never) and on the phase's last step only where `eval_at_end` /
     `checkpoint_at_end` say so. `check_every`: how often the update metrics are checked for NaN / inf.
@@ -108,6 +127,7 @@ class Phase:
     env: Any = None  # None: gradient steps on the sampler's data alone (pre-training, offline-only)
     pretrain: bool = False
     warmup: int = 0
+    warmup_acts: bool = False  # the warm-up acts with the (frozen) policy instead of uniformly (WSRL)
     utd: int = 1
     log_every: int = 0
     eval_every: int = 0
@@ -219,7 +239,7 @@ class Loop:
 
     def _env_step(self, phase: Phase, i: int, obs: Any) -> Any:
         """Act (uniformly during warm-up), step, store; a finished episode resets the env. Returns the next obs."""
-        if i <= phase.warmup:
+        if i <= phase.warmup and not phase.warmup_acts:
             action = self.rng.uniform(-1.0, 1.0, size=phase.env.action_space.shape[0]).astype(np.float32)
         else:
             action = self.act(obs)
@@ -271,12 +291,20 @@ class RunLoop(Loop):
         capacity = (0 if cfg.offline_only else budget.steps) + (initial.size if initial is not None else 0)
         # pixel tasks: frames stored once, and the agent gets the (H, W, 3·S) observation shape
         buffer, obs_dim = replay_buffer_for(task, task.act_dim, capacity, initial)
-        agent = agents.create_agent(cfg, obs_dim, task.act_dim, spec.seed)
+        pre_total = budget.pretrain_steps if cfg.pretrains else 0
+
+        def template(state: LoopState) -> Any:
+            # the agent of the phase `state` is in: the pre-training learner's until pre-training is done
+            # (WSRL's differs from its fine-tuning learner; agents.create_agent(pretraining=...))
+            return agents.create_agent(cfg, obs_dim, task.act_dim, spec.seed,
+                                       pretraining=state.pretrain_step < pre_total)
+
         ckpt = Checkpoint(run_dir.checkpoint_dir)
-        restored = ckpt.load_latest(agent, buffer, warn=lambda note: warn(run_dir, note))  # worker.log + status
+        restored = ckpt.load_latest(template, buffer, warn=lambda note: warn(run_dir, note))  # worker.log + status
         if restored is None and initial is not None:
             buffer.extend(initial)  # sampled uniformly with the online rows
-        agent, buffer, rng, state = restored or (agent, buffer, np.random.default_rng(spec.seed), LoopState())
+        agent, buffer, rng, state = restored or (template(LoopState()), buffer, np.random.default_rng(spec.seed),
+                                                 LoopState())
         sampler = MixedSampler(buffer, offline if cfg.buffer == "symmetric" else None,
                                cfg.batch_size, cfg.offline_batch_size, mc_returns=mc)
         super().__init__(agent, buffer, sampler, rng, state, ckpt, _stop_requested)
@@ -287,7 +315,6 @@ class RunLoop(Loop):
             self.pretrain_sampler = MixedSampler(buffer, offline, cfg.batch_size, cfg.batch_size, mc_returns=mc)
         # Rows logged after the restored step (or by a start that left no checkpoint) will be produced again;
         # during pre-training the logged step is pretrain_step - pretrain_steps (negative).
-        pre_total = budget.pretrain_steps if cfg.pretrains else 0
         if restored is None:
             logged = -pre_total - 1
         else:

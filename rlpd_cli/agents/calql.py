@@ -7,7 +7,9 @@ The critic loss of each of the E (twin by default) critics Q_i, on a minibatch o
     L_i = mean_b (Q_i(s, a) − y)²  +  α_cql · mean_b [ τ·logsumexp_j (Q̃_ij / τ) − Q_i(s, a) ]
 
     y     = r + γ·mask·min_i Q'_i(s', ã')      (ã' ~ π(·|s'); with cql_max_target_backup the max of that over
-                                                n samples ã'; − α·log π(ã'|s') only with backup_entropy)
+                                                n samples ã'; − α·log π(ã'|s') only with backup_entropy; the
+                                                min over all E critics, or a random Z of them when
+                                                num_min_qs < ensemble_size, as sac.py draws them)
     Q̃_ij  over 3n proposals per state, each corrected by its log-density (importance sampling):
             Q_i(s, u_j) − log(0.5^|A|)                                   u_j ~ U[−1, 1]^|A|
             max(Q_i(s, ã_j), V_MC(s)) − log π(ã_j|s)                      ã_j ~ π(·|s)
@@ -41,7 +43,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from rlpd_cli.agents import kit, sac
+from rlpd_cli.agents import encoders, kit, sac
 from rlpd_cli.agents.config import AgentConfig
 from rlpd_cli.agents.kit import Acting, Batch, ObsDim, Params, TrainState
 from rlpd_cli.agents.networks import CriticEnsemble, TanhNormalPolicy, Temperature, sample_tanh_normal
@@ -80,16 +82,18 @@ def networks(config: AgentConfig, act_dim: int) -> sac.Nets:
     critic_hidden = (config.hidden_dim,) * (config.critic_num_layers or config.num_layers)
     critic = CriticEnsemble(critic_hidden, config.critic_layer_norm, config.critic_dropout, config.kernel_init,
                             num=config.ensemble_size)
+    # the target's minimum: over all E critics (the official Cal-QL), or over a random subset of Z of them when
+    # num_min_qs < ensemble_size (its --use_redq ensemble, WSRL's pre-training: E 10, Z 2)
+    subset = critic if config.num_min_qs == config.ensemble_size else critic.clone(num=config.num_min_qs)
     if config.critic_weight_decay > 0:
         mask = functools.partial(sac.weight_decay_mask, which=config.weight_decay_mask)
         critic_tx = optax.adamw(config.critic_lr, weight_decay=config.critic_weight_decay, mask=mask)
     else:
         critic_tx = optax.adam(config.critic_lr)
-    target_entropy = config.target_entropy if config.target_entropy is not None else -float(act_dim)
     return sac.Nets(actor=TanhNormalPolicy(act_dim, actor_hidden, config.kernel_init), critic=critic,
-                    target_subset=critic, temperature=Temperature(config.init_temperature),
+                    target_subset=subset, temperature=Temperature(config.init_temperature),
                     actor_tx=optax.adam(config.actor_lr), critic_tx=critic_tx, temp_tx=optax.adam(config.temp_lr),
-                    target_entropy=float(target_entropy))
+                    target_entropy=config.default_target_entropy(act_dim))
 
 
 @functools.cache
@@ -171,6 +175,11 @@ def critic_step(nets: sac.Nets, config: AgentConfig, critic: TrainState, target:
     """One CQL / Cal-QL gradient step on every critic (and on log α' with cql_lagrange), then the Polyak step."""
     n, act_dim = config.cql_n_actions, batch["actions"].shape[-1]
     k_target, k_rand, k_cur, k_next = jax.random.split(key, 4)
+    target_params = target.params
+    if config.num_min_qs < config.ensemble_size:  # a random subset Z of the target critics (sac.py's draw)
+        k_target, k_subset = jax.random.split(k_target)
+        members = sac.sample_critic_subset(k_subset, config.ensemble_size, config.num_min_qs)
+        target_params = encoders.gather_members(target.params, members)
     obs, actions, next_obs, mc = (batch["observations"], batch["actions"], batch["next_observations"],
                                   batch["mc_returns"])
     bsz = actions.shape[0]
@@ -185,13 +194,13 @@ def critic_step(nets: sac.Nets, config: AgentConfig, critic: TrainState, target:
     # y = r + γ·mask·min_i Q'_i(s', ã')   (max over n samples ã' with cql_max_target_backup)
     if config.cql_max_target_backup:
         t_actions, t_log_pi = sample_tanh_normal(k_target, _repeat(next_mean, n), _repeat(next_log_std, n))
-        t_qs = nets.critic.apply({"params": target.params}, _repeat(next_obs, n), t_actions).min(axis=0)  # [n, B]
+        t_qs = nets.target_subset.apply({"params": target_params}, _repeat(next_obs, n), t_actions).min(axis=0)
         best = jnp.argmax(t_qs, axis=0)
         next_v = jnp.take_along_axis(t_qs, best[None], axis=0)[0]
         next_log_pi = jnp.take_along_axis(t_log_pi, best[None], axis=0)[0]
     else:
         t_action, next_log_pi = sample_tanh_normal(k_target, next_mean, next_log_std)
-        next_v = nets.critic.apply({"params": target.params}, next_obs, t_action).min(axis=0)
+        next_v = nets.target_subset.apply({"params": target_params}, next_obs, t_action).min(axis=0)
     if config.backup_entropy:
         next_v = next_v - alpha * next_log_pi
     y = jax.lax.stop_gradient(batch["rewards"] + config.discount * batch["masks"] * next_v)

@@ -70,7 +70,22 @@ ALGO_PRESETS: dict[str, dict[str, Any]] = {
               "critic_layer_norm": False, "utd": 1, "backup_entropy": False, "actor_lr": 1e-4, "temp_lr": 1e-4,
               "kernel_init": "he_normal", "cql_alpha": 5.0, "cql_n_actions": 10, "cql_max_target_backup": True,
               "calql_bound": True},
+    # WSRL (Zhou et al. 2025; agents/wsrl.py): pre-trained offline by Cal-QL (wsrl_pretrain: calql, default) or
+    # IQL on WSRL's own critic, then budget.warmup_steps env steps with the frozen pre-trained policy, then
+    # RLPD's learner initialised from the pre-trained actor and critic with no offline data in the batch.
+    # Source: the official code github.com/zhouzypaul/wsrl, experiments/configs/wsrl_config.py (critic ensemble
+    # 10, subsample 2, LayerNorm; on sac_config.py: actor and temperature lr 1e-4, critic lr 3e-4, no entropy
+    # backup, target entropy -|A|) and experiments/scripts/*/launch_wsrl_finetune.sh (utd 4, offline_data_ratio 0,
+    # warmup_steps 5000; batch 1024, which this preset leaves to the suite, as the batch of the pre-training too:
+    # the official pre-training runs at batch 256). Pre-training is README "Pre-training" (Cal-QL --use_redq:
+    # the same 10-critic LayerNorm ensemble, so the fine-tuning critic is the pre-trained one).
+    # cql_max_target_backup: the official Cal-QL's, for the pre-training (sac.py's fine-tuning has none).
+    "wsrl": {"buffer": "symmetric", "offline_ratio": 0.0, "ensemble_size": 10, "num_min_qs": 2,
+             "critic_layer_norm": True, "utd": 4, "backup_entropy": False, "actor_lr": 1e-4, "temp_lr": 1e-4,
+             "cql_max_target_backup": True},
 }
+# WSRL's warm-up when budget.warmup_steps is unset (official launch_wsrl_finetune.sh: --warmup_steps 5000).
+WSRL_WARMUP_STEPS = 5_000
 
 # IQL's per-domain hyperparameters, applied when algo is iql_finetune and `preset` names the domain.
 # Source: the official code, github.com/ikostrikov/implicit_q_learning configs/ (antmaze_finetune_config.py:
@@ -92,6 +107,9 @@ IQL_DOMAIN_PRESETS: dict[str, dict[str, Any]] = {
 # the official AntMaze reward, 10 * (success - 1) + 5 the official Adroit one. The official code has no
 # locomotion config (its loaders raise NotImplementedError): locomotion keeps the algo preset.
 # The pre-training lengths are budgets (budget.pretrain_steps), not agent fields: the suite sets them.
+# WSRL's per-domain values (algo: wsrl with `preset`) are these too: the official WSRL scripts use Cal-QL's
+# reward scale and bias and networks (experiments/configs/train_config.py antmaze_wsrl: critic 4 x 256, policy
+# 2 x 256; adroit_wsrl: 3 x 512, 2 x 512), and its pre-training is Cal-QL's with these CQL weights.
 CALQL_DOMAIN_PRESETS: dict[str, dict[str, Any]] = {
     "antmaze": {"cql_alpha": 5.0, "cql_lagrange": True, "cql_target_action_gap": 0.8, "num_layers": 2,
                 "critic_num_layers": 4, "hidden_dim": 256, "train_reward_scale": 10.0, "train_reward_bias": 5.0},
@@ -100,7 +118,7 @@ CALQL_DOMAIN_PRESETS: dict[str, dict[str, Any]] = {
 }
 # Algorithms with an offline pre-training phase (budget.pretrain_steps), and those that never touch the env
 # except to evaluate (budget.steps counts gradient steps for them).
-PRETRAINING_ALGOS = ("iql_finetune", "calql")
+PRETRAINING_ALGOS = ("iql_finetune", "calql", "wsrl")
 OFFLINE_ONLY_ALGOS = ("bc",)
 # The algos sac.py learns: the ones ablation factors (RLPD's knobs: sampling, CDQ, LayerNorm, ...) apply to.
 SAC_FAMILY_ALGOS = tuple(a for a in ALGO_PRESETS if a not in (*PRETRAINING_ALGOS, *OFFLINE_ONLY_ALGOS))
@@ -114,13 +132,15 @@ class AgentConfig(ConfigModel):
     """Every hyperparameter of the learner. Defaults are the paper's Table 1."""
 
     algo: Literal["rlpd", "sacfd", "sac_offline", "sac_ln_offline", "online", "sac", "iql_finetune", "bc",
-                  "calql"] = Field(
+                  "calql", "wsrl"] = Field(
         "rlpd", description=(
             "Named method preset applied on top of the suite's agent (the `algo:` presets `rlpd config` lists). iql_finetune: IQL "
             "pre-trained offline for budget.pretrain_steps, then fine-tuned online (Kostrikov et al. 2022); "
             "bc: behaviour cloning on the offline data (budget.steps counts its gradient steps); "
             "calql: Cal-QL (Nakamoto et al. 2023), CQL with the Monte-Carlo lower bound, pre-trained offline for "
-            "budget.pretrain_steps, then fine-tuned online on 50/50 offline/online batches."))
+            "budget.pretrain_steps, then fine-tuned online on 50/50 offline/online batches; "
+            "wsrl: WSRL (Zhou et al. 2025), pre-trained by Cal-QL or IQL (wsrl_pretrain), budget.warmup_steps env "
+            "steps with the frozen pre-trained policy, then RLPD's learner warm-started from it with no offline data."))
     preset: Literal["locomotion", "antmaze", "adroit", "dmc_pixels"] | None = Field(
         None, description="Per-domain switches of the paper's Table 2 (CDQ, entropy backup, depth).")
 
@@ -161,7 +181,8 @@ class AgentConfig(ConfigModel):
     temp_lr: float = Field(3e-4, gt=0.0, le=1.0, description="Adam learning rate of the temperature.")
     init_temperature: float = Field(1.0, gt=0.0, le=100.0, description="Initial entropy temperature alpha.")
     target_entropy: float | None = Field(None, description=(
-        "Target entropy; None means -dim(A)/2 (Table 1), for calql -dim(A) (the official CQL's)."))
+        "Target entropy; None means -dim(A)/2 (Table 1), for calql and wsrl -dim(A) (the official CQL's and "
+        "WSRL's)."))
     # Pixels (rlpd_cli/agents/encoders.py). Added after run ids existed: left out of the run id at its default.
     encoder: Literal["none", "d4pg"] = Field("none", description=(
         "Observation encoder: 'none' (state vectors) or 'd4pg' (conv trunk shared by actor and critic, "
@@ -206,12 +227,17 @@ class AgentConfig(ConfigModel):
         "(official default True, set by the calql preset)."))
     cql_temp: float = Field(1.0, gt=0.0, le=100.0, description="calql: temperature of the logsumexp (official 1).")
     critic_num_layers: int | None = Field(None, ge=1, le=8, description=(
-        "calql: hidden layers of the critic; None = num_layers (official qf_arch: 4 x 256 antmaze, 3 x 512 "
-        "adroit, with a 2-layer policy)."))
+        "Hidden layers of the critic; None = num_layers (official Cal-QL and WSRL qf_arch: 4 x 256 antmaze, "
+        "3 x 512 adroit, with a 2-layer policy)."))
     train_reward_scale: float = Field(1.0, description=(
         "Training rewards (offline and online) become train_reward_scale * r + train_reward_bias on top of the "
         "task's training reward r (calql per-domain presets: the official reward_scale / reward_bias)."))
     train_reward_bias: float = Field(0.0, description="See train_reward_scale.")
+
+    # WSRL (algo: wsrl; agents/wsrl.py). Added after run ids existed: left out of the run id at its default.
+    wsrl_pretrain: Literal["calql", "iql"] = Field("calql", description=(
+        "wsrl: the offline pre-training, on WSRL's critic ensemble: calql (the official WSRL's, Cal-QL with the "
+        "random-subset target) or iql (IQL, whose value target takes the minimum over all critics)."))
 
     @model_validator(mode="after")
     def _check(self) -> AgentConfig:
@@ -222,15 +248,12 @@ class AgentConfig(ConfigModel):
                              f"must equal ensemble_size ({self.ensemble_size})")
         if self.algo in ("iql_finetune", *OFFLINE_ONLY_ALGOS) and self.buffer != "initialize":
             raise ValueError(f"{self.algo} keeps its offline data in the replay buffer: buffer must be 'initialize'")
-        if self.algo == "calql":
-            if self.num_min_qs != self.ensemble_size:
-                raise ValueError(f"calql's target takes the minimum over all critics: num_min_qs ({self.num_min_qs}) "
-                                 f"must equal ensemble_size ({self.ensemble_size})")
+        if self.algo in ("calql", "wsrl"):
             if self.buffer != "symmetric":
-                raise ValueError("calql samples its offline rows (with their Monte-Carlo returns) from the offline "
-                                 "data: buffer must be 'symmetric'")
+                raise ValueError(f"{self.algo} samples its offline rows (with their Monte-Carlo returns) from the "
+                                 "offline data: buffer must be 'symmetric'")
             if self.encoder != "none":
-                raise ValueError("calql learns from state observations: encoder must be 'none'")
+                raise ValueError(f"{self.algo} learns from state observations: encoder must be 'none'")
         if self.critic_dropout > 0 and not self.critic_layer_norm:
             # DroQ pairs dropout with LayerNorm; without it the combination is not the paper's Fig. 9 arm.
             raise ValueError("critic_dropout needs critic_layer_norm: true (DroQ uses dropout with LayerNorm)")
@@ -255,8 +278,16 @@ class AgentConfig(ConfigModel):
 
     @property
     def uses_mc_returns(self) -> bool:
-        """Its batches carry the offline rows' Monte-Carlo return-to-go (Cal-QL's bound)."""
-        return self.algo == "calql"
+        """Its batches carry the offline rows' Monte-Carlo return-to-go (Cal-QL's bound; WSRL's Cal-QL
+        pre-training)."""
+        return self.algo == "calql" or (self.algo == "wsrl" and self.wsrl_pretrain == "calql")
+
+    def default_target_entropy(self, act_dim: int) -> float:
+        """The target entropy H̄: the configured one, else −|A|/2 (Table 1), −|A| for calql and wsrl (their
+        official codes': CQL's target_entropy −|A|, WSRL's sac agent turning its 0.0 into −|A|)."""
+        if self.target_entropy is not None:
+            return float(self.target_entropy)
+        return -float(act_dim) if self.algo in ("calql", "wsrl") else -act_dim / 2
 
     @property
     def offline_only(self) -> bool:
@@ -281,7 +312,7 @@ def resolve_agent(base: list[dict[str, Any]], variant: dict[str, Any] | None = N
     algo_fields = ALGO_PRESETS.get(algo, {}) if isinstance(algo, str) else {}
     if algo == "iql_finetune" and isinstance(preset, str):
         algo_fields = {**algo_fields, **IQL_DOMAIN_PRESETS.get(preset, {})}
-    if algo == "calql" and isinstance(preset, str):
+    if algo in ("calql", "wsrl") and isinstance(preset, str):
         algo_fields = {**algo_fields, **CALQL_DOMAIN_PRESETS.get(preset, {})}
     resolved: dict[str, Any] = dict(domain)
     for layer in base:

@@ -62,14 +62,15 @@ class Nets:
 @functools.cache
 def networks(config: AgentConfig, act_dim: int) -> Nets:
     hidden = (config.hidden_dim,) * config.num_layers
+    critic_hidden = (config.hidden_dim,) * (config.critic_num_layers or config.num_layers)  # Q and V
     actor_lr: Any = config.actor_lr
     if config.actor_lr_cosine_steps > 0:
         actor_lr = optax.cosine_decay_schedule(config.actor_lr, config.actor_lr_cosine_steps)
     return Nets(
         actor=GaussianPolicy(act_dim, hidden, config.actor_dropout, config.kernel_init),
-        critic=CriticEnsemble(hidden, config.critic_layer_norm, kernel_init=config.kernel_init,
+        critic=CriticEnsemble(critic_hidden, config.critic_layer_norm, kernel_init=config.kernel_init,
                               num=config.ensemble_size),
-        value=ValueNet(hidden, config.critic_layer_norm, config.kernel_init),
+        value=ValueNet(critic_hidden, config.critic_layer_norm, config.kernel_init),
         actor_tx=optax.adam(actor_lr),
         critic_tx=optax.adam(config.critic_lr),
         value_tx=optax.adam(config.value_lr),

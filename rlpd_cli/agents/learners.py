@@ -1,7 +1,10 @@
 """The learner dispatch: `config.algo` picks the learner module; the calls below follow the agent's own config.
 
 Every module here meets the contract of `kit.Learner`. A new learner is its one module plus one line in
-`LEARNERS` (every algo not named there is the SAC family's: RLPD, SACfD, SAC and their ablations).
+`LEARNERS` (every algo not named there is the SAC family's: RLPD, SACfD, SAC and their ablations). A learner
+that pre-trains with another learner and then warm-starts its own (WSRL) also defines `pretraining_config`
+and `warm_start`; `create_agent(..., pretraining=True)` and `end_pretraining` use them, the identity for the
+others.
 """
 
 from __future__ import annotations
@@ -10,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from rlpd_cli.agents import bc, calql, iql, sac
+from rlpd_cli.agents import bc, calql, iql, sac, wsrl
 from rlpd_cli.agents.checkpoint import CheckpointError, load_agent, save_agent
 from rlpd_cli.agents.config import AgentConfig
 from rlpd_cli.agents.kit import Learner
@@ -20,6 +23,7 @@ LEARNERS: dict[str, Learner] = {
     "iql_finetune": iql,
     "bc": bc,
     "calql": calql,
+    "wsrl": wsrl,
 }
 
 
@@ -28,9 +32,27 @@ def family(config: AgentConfig) -> Learner:
     return LEARNERS.get(config.algo, sac)
 
 
-def create_agent(config: AgentConfig, obs_dim: int | tuple[int, ...], act_dim: int, seed: int) -> Any:
-    """A fresh agent; the same (config, dims, seed) always gives the same parameters."""
+def pretraining_config(config: AgentConfig) -> AgentConfig:
+    """The config of `config`'s offline pre-training learner: its own, except where the learner pre-trains
+    with another one (wsrl: Cal-QL or IQL, `wsrl.pretraining_config`)."""
+    module = family(config)
+    return module.pretraining_config(config) if hasattr(module, "pretraining_config") else config
+
+
+def create_agent(config: AgentConfig, obs_dim: int | tuple[int, ...], act_dim: int, seed: int,
+                 pretraining: bool = False) -> Any:
+    """A fresh agent; the same (config, dims, seed) always gives the same parameters. pretraining=True: the
+    agent of the offline pre-training phase (the pretraining_config's learner's)."""
+    if pretraining:
+        config = pretraining_config(config)
     return family(config).create_agent(config, obs_dim, act_dim, seed)
+
+
+def end_pretraining(agent: Any, config: AgentConfig) -> Any:
+    """The agent that fine-tunes after `agent` pre-trained: the same one, except where the learner
+    warm-starts another (wsrl: RLPD's learner from the pre-trained actor and critic, `wsrl.warm_start`)."""
+    module = family(config)
+    return module.warm_start(agent, config) if hasattr(module, "warm_start") else agent
 
 
 def update(agent: Any, batch: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
@@ -47,9 +69,11 @@ def eval_actions(agent: Any, observations: np.ndarray) -> np.ndarray:
 
 
 def train_metrics(config: AgentConfig) -> tuple[str, ...]:
-    """The metrics train.csv keeps for `config`'s learner (pass to `RunDir.train_log`)."""
-    return family(config).TRAIN_METRICS
+    """The metrics train.csv keeps for `config`'s learner (pass to `RunDir.train_log`), with those of its
+    pre-training learner where that is another one (WSRL's Cal-QL or IQL)."""
+    own, pre = family(config).TRAIN_METRICS, family(pretraining_config(config)).TRAIN_METRICS
+    return tuple(dict.fromkeys((*pre, *own)))
 
 
-__all__ = ["LEARNERS", "Agent", "CheckpointError", "create_agent", "eval_actions", "family", "load_agent",
-           "sample_actions", "save_agent", "train_metrics", "update"]
+__all__ = ["LEARNERS", "Agent", "CheckpointError", "create_agent", "end_pretraining", "eval_actions", "family",
+           "load_agent", "pretraining_config", "sample_actions", "save_agent", "train_metrics", "update"]

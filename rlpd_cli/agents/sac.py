@@ -79,14 +79,14 @@ def weight_decay_mask(params: Params, which: str = "official") -> Params:
 @functools.cache
 def networks(config: AgentConfig, act_dim: int) -> Nets:
     hidden = (config.hidden_dim,) * config.num_layers
-    critic_kwargs = dict(hidden_dims=hidden, layer_norm=config.critic_layer_norm,
+    critic_hidden = (config.hidden_dim,) * (config.critic_num_layers or config.num_layers)
+    critic_kwargs = dict(hidden_dims=critic_hidden, layer_norm=config.critic_layer_norm,
                          dropout_rate=config.critic_dropout, kernel_init=config.kernel_init)
     if config.critic_weight_decay > 0:
         mask = functools.partial(weight_decay_mask, which=config.weight_decay_mask)
         critic_tx = optax.adamw(config.critic_lr, weight_decay=config.critic_weight_decay, mask=mask)
     else:
         critic_tx = optax.adam(config.critic_lr)
-    target_entropy = config.target_entropy if config.target_entropy is not None else -act_dim / 2
     actor, critic, target_subset = encoders.build(config.encoder, act_dim, config.ensemble_size, config.num_min_qs,
                                                   hidden, critic_kwargs)
     return Nets(
@@ -97,7 +97,7 @@ def networks(config: AgentConfig, act_dim: int) -> Nets:
         actor_tx=optax.adam(config.actor_lr),
         critic_tx=critic_tx,
         temp_tx=optax.adam(config.temp_lr),
-        target_entropy=float(target_entropy),
+        target_entropy=config.default_target_entropy(act_dim),
     )
 
 
