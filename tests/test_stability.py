@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import math
 from pathlib import Path
 
 import numpy as np
@@ -262,3 +263,25 @@ def test_collapse_stats_counts_as_the_report_does(tmp_path: Path, capsys: pytest
     summary = build_report(tmp_path).summary
     done = _row(summary, "pointmaze-medium", "rlpd")
     assert done["n_fell_back_after_solving"] == 3           # the report also counts the running seed
+
+
+def test_the_settings_study_table_counts_hand_made_curves(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # issue 25's table (benchmarks/settings_study.py): solved, fell after solving, ended < 50, first solve,
+    # the end of the last dip, final IQM; --budget reads the curves as if the runs had stopped there
+    steps = [0, 1000, 2000, 3000, 4000, 5000]
+    curves = {0: [0, 100, 0, 100, 100, 100],    # solved at 1k, dip at 2k, holds after
+              1: [0, 0, 90, 100, 30, 100],      # solved at 2k, fell to 30 at 4k
+              2: [0, 0, 0, 0, 40, 40]}          # never solved
+    for seed, scores in curves.items():
+        write_run(tmp_path, "s", "pointmaze-large", "z1", seed, steps, scores)
+    spec = importlib.util.spec_from_file_location("settings_study", ROOT / "benchmarks" / "settings_study.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    (row,) = module.main([str(tmp_path)])
+    assert (row["seeds"], row["solved"], row["fell_after_solving"], row["ended_below_50"]) == (3, 2, 2, 1)
+    assert row["first_solve"][:2] == [1000.0, 2000.0] and math.isnan(row["first_solve"][2])
+    assert row["last_dip"][:2] == [2000.0, 4000.0] and math.isnan(row["last_dip"][2])
+    assert row["final_iqm"] == pytest.approx(np.mean([40, 100, 100]))  # IQM of 3 runs: their mean
+    assert "| pointmaze-large | z1 | 3 | 2 | 2 | 1 | 1k, 2k, – | 2k, 4k, – |" in capsys.readouterr().out
+    (cut,) = module.main([str(tmp_path), "--budget", "4000"])
+    assert (cut["ended_below_50"], cut["fell_after_solving"]) == (2, 2)  # seed 1 read at 4k: in its dip
