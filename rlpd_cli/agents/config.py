@@ -180,9 +180,9 @@ class AgentConfig(ConfigModel):
     critic_lr: float = Field(3e-4, gt=0.0, le=1.0, description="Adam learning rate of the critics.")
     temp_lr: float = Field(3e-4, gt=0.0, le=1.0, description="Adam learning rate of the temperature.")
     init_temperature: float = Field(1.0, gt=0.0, le=100.0, description="Initial entropy temperature alpha.")
+    # None: the algo's default (AgentConfig.default_target_entropy)
     target_entropy: float | None = Field(None, description=(
-        "Target entropy; None means -dim(A)/2 (Table 1), for calql and wsrl -dim(A) (the official CQL's and "
-        "WSRL's)."))
+        "Target entropy; None means -dim(A)/2 (Table 1), for calql and wsrl -dim(A) (their official codes')."))
     # Pixels (rlpd_cli/agents/encoders.py). Added after run ids existed: left out of the run id at its default.
     encoder: Literal["none", "d4pg"] = Field("none", description=(
         "Observation encoder: 'none' (state vectors) or 'd4pg' (conv trunk shared by actor and critic, "
