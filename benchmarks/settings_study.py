@@ -31,8 +31,8 @@ from rlpd_cli.report.stats import bootstrap_ci  # noqa: E402
 from rlpd_cli.results import find_run_dirs  # noqa: E402
 
 BELOW = 50.0  # a score below this after a first solve is in a dip (the "ended < 50" threshold too)
-HEADER = ("| task | setting | seeds | solved (≥ 90) | fell < 50 after solving | ended < 50 | first solve (step) "
-          "| last dip (step) | final IQM [95 % CI] | wall per run |")
+HEADER = ("| task | setting | seeds | solved (≥ 90) | fell back after solving (≥ 50 below its best) | ended < 50 "
+          "| first solve (step) | last dip (step) | final IQM [95 % CI] | wall per run |")
 
 
 def last_dip(steps: np.ndarray, values: np.ndarray) -> float:
