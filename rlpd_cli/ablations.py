@@ -20,6 +20,7 @@ from pydantic import ValidationError
 
 from rlpd_cli.agents.config import DOMAIN_PRESETS, SAC_FAMILY_ALGOS, resolve_agent
 from rlpd_cli.errors import SuiteError
+from rlpd_cli.specs import split_variant
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,15 @@ _FACTORS = [
     # with any other learner both levels train the same agent.
     _switch("calql_bound", "Cal-QL's Monte-Carlo lower bound max(Q, V_MC) in the CQL term; off = plain CQL "
             "(algo: calql only).", "calql_bound", True, False, "Cal-QL (Nakamoto et al. 2023): Cal-QL vs CQL"),
+    # WSRL (issue 28): the length of its warm-up, a budget field (a level's `budget:` mapping, as a suite
+    # variant's); it only acts on `algo: wsrl` variants. With vs without retention is `sampling` (0 vs 0.5).
+    Factor(
+        name="warmup",
+        description="WSRL's warm-up: env steps of the frozen pre-trained policy before the first update "
+                    "(budget.warmup_steps; algo: wsrl only).",
+        levels={str(v): {"budget": {"warmup_steps": v}} for v in (0, 1000, 5000)},
+        paper="WSRL (Zhou et al. 2025): with vs without warm-up",
+    ),
 ]
 
 FACTORS: dict[str, Factor] = {f.name: f for f in _FACTORS}
@@ -172,7 +182,7 @@ def _check_runs_everywhere(name: str, overrides: dict[str, Any]) -> None:
     bases = [{}] + [{"preset": p} for p in DOMAIN_PRESETS] + [{"algo": a} for a in SAC_FAMILY_ALGOS]
     for base in bases:
         try:
-            resolve_agent([base], overrides)
+            resolve_agent([base], split_variant(overrides)[0])
         except ValidationError as exc:
             where = ", ".join(f"{k}={v}" for k, v in base.items()) or "the paper defaults"
             msg = "; ".join(e["msg"] for e in exc.errors())
@@ -184,9 +194,7 @@ def factor_table() -> list[dict[str, str]]:
     paper figure, description. A terminal wraps a cell between words, never inside `field=value`."""
     rows = []
     for f in FACTORS.values():
-        changes = "; ".join(
-            f"{label}: " + ", ".join(f"{k}={_fmt(v)}" for k, v in overrides.items())
-            for label, overrides in f.levels.items())
+        changes = "; ".join(f"{label}: {_changes(overrides)}" for label, overrides in f.levels.items())
         rows.append({"name": f.name, "levels": ", ".join(f.levels), "changes": changes, "paper": f.paper,
                      "description": f.description})
     return rows
@@ -194,3 +202,10 @@ def factor_table() -> list[dict[str, str]]:
 
 def _fmt(v: Any) -> str:
     return str(v).lower() if isinstance(v, bool) else str(v)
+
+
+def _changes(overrides: dict[str, Any]) -> str:
+    """'field=value, ...' of a level; its budget fields as budget.field=value."""
+    flat = {**{k: v for k, v in overrides.items() if k != "budget"},
+            **{f"budget.{k}": v for k, v in (overrides.get("budget") or {}).items()}}
+    return ", ".join(f"{k}={_fmt(v)}" for k, v in flat.items())

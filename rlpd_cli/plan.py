@@ -11,7 +11,7 @@ from typing import Any
 from rlpd_cli.agents.config import resolve_agent
 from rlpd_cli.errors import SuiteError
 from rlpd_cli.results import RunDir, run_dir_for
-from rlpd_cli.specs import RunSpec, Suite, resolve_budget, seed_list, split_variant
+from rlpd_cli.specs import RunSpec, Suite, resolve_budget, seed_list, split_variant, variant_budget
 from rlpd_cli.tasks import remade_data
 
 # A variant: agent field overrides, plus the ablation factor levels it stands for (empty for plain variants).
@@ -59,9 +59,9 @@ def plan_suite(
         data = remade_data(entry)
         for name in chosen_variants:
             fields, factors = table[name]
-            fields, label = split_variant(fields)
-            agent = resolve_agent([suite.agent, entry.agent], fields, suite.overrides.agent)
-            budget = resolve_budget(suite, entry, agent)
+            agent_fields, label = split_variant(fields)
+            agent = resolve_agent([suite.agent, entry.agent], agent_fields, suite.overrides.agent)
+            budget = resolve_budget(suite, entry, agent, variant_budget(fields))
             for seed in seeds_to_run:
                 spec = RunSpec(suite=suite.name, task=entry, variant=name, seed=seed, agent=agent,
                                budget=budget, factors=factors, logging=suite.logging, label=label, data=data)

@@ -150,7 +150,8 @@ class Suite(ConfigModel):
     tasks: list[TaskEntry] = Field(min_length=1)
     variants: dict[str, dict[str, Any]] = Field(default_factory=lambda: {"rlpd": {}}, description=(
         "Variant name -> agent fields (e.g. {algo: iql_finetune}); a `label:` key is not an agent field but the "
-        "variant's name in figures (e.g. 'Prior SoTA (IQL)')."))
+        "variant's name in figures (e.g. 'Prior SoTA (IQL)'), and a `budget:` mapping holds budget fields for "
+        "this variant only (e.g. {algo: wsrl, budget: {warmup_steps: 0}}), over the task's and under --set."))
     launcher: LauncherConfig = Field(default_factory=LauncherConfig)
     logging: LoggingConfig = Field(default_factory=LoggingConfig, description="Experiment trackers (W&B, TensorBoard).")
     overrides: Overrides = Field(default_factory=lambda: Overrides(), description=(
@@ -318,10 +319,19 @@ def check_suite(suite: Suite, path: Path, root: yaml.Node | None) -> None:
         for variant, fields in suite.variants.items():
             try:
                 agent = resolve_agent([suite.agent, entry.agent], split_variant(fields)[0], suite.overrides.agent)
-                resolve_budget(suite, entry, agent)
             except ValidationError as exc:
                 raise SuiteError(_resolve_error(exc, suite, i, variant, path, root, "agent"),
                                  hint=_field_hint(exc, AgentConfig)) from None
+            try:
+                own = variant_budget(fields)
+            except SuiteError as exc:
+                raise SuiteError(f"{path}{_line_of(root, ('variants', variant, 'budget'))}: variant {variant!r}: "
+                                 f"{exc.message}", hint=exc.hint) from None
+            try:
+                resolve_budget(suite, entry, agent, own)
+            except ValidationError as exc:
+                raise SuiteError(_resolve_error(exc, suite, i, variant, path, root, "budget"),
+                                 hint=_field_hint(exc, Budget)) from None
             if (agent.pretrains or agent.offline_only) and entry.is_custom and not entry.dataset:
                 raise SuiteError(f"{path}{_line_of(root, ('tasks', i))}: tasks[{i}]: variant {variant!r} "
                                  f"(algo {agent.algo}) learns from offline data, but task {entry.name!r} has no "
@@ -354,10 +364,11 @@ def _set_in_layers(field: str, suite: Suite, i: int, variant: str) -> bool:
     return any(field in layer for layer in (suite.overrides.agent, suite.variants[variant], entry.agent, suite.agent))
 
 
-def resolve_budget(suite: Suite, entry: TaskEntry, agent: AgentConfig | None = None) -> Budget:
-    """The task's budget; with `agent`, pretrain_steps is 0 unless the algo pre-trains and warmup_steps None
-    unless it is wsrl (others ignore them)."""
-    budget = Budget(**{**suite.budget.model_dump(), **entry.budget, **suite.overrides.budget})
+def resolve_budget(suite: Suite, entry: TaskEntry, agent: AgentConfig | None = None,
+                   variant: dict[str, Any] | None = None) -> Budget:
+    """The task's budget, with a variant's own `budget:` fields (`variant_budget`) over it; with `agent`,
+    pretrain_steps is 0 unless the algo pre-trains and warmup_steps None unless it is wsrl (others ignore them)."""
+    budget = Budget(**{**suite.budget.model_dump(), **entry.budget, **(variant or {}), **suite.overrides.budget})
     if agent is not None and not agent.pretrains:
         budget = budget.model_copy(update={"pretrain_steps": 0, "pretrain_eval_every": None})
     if agent is not None and agent.algo != "wsrl":
@@ -366,10 +377,21 @@ def resolve_budget(suite: Suite, entry: TaskEntry, agent: AgentConfig | None = N
 
 
 def split_variant(fields: dict[str, Any]) -> tuple[dict[str, Any], str | None]:
-    """A variant's (agent fields, display label): `label:` names the variant in figures, e.g. "Prior SoTA"."""
+    """A variant's (agent fields, display label): `label:` names the variant in figures, e.g. "Prior SoTA";
+    its `budget:` mapping is not an agent field either (`variant_budget`)."""
     fields = dict(fields or {})
     label = fields.pop("label", None)
+    fields.pop("budget", None)
     return fields, (None if label is None else str(label))
+
+
+def variant_budget(fields: dict[str, Any]) -> dict[str, Any]:
+    """A variant's own budget fields (its `budget:` mapping; {} when it has none)."""
+    budget = (fields or {}).get("budget") or {}
+    if not isinstance(budget, dict):
+        raise SuiteError(f"a variant's budget: must be a mapping of budget fields, got {budget!r}",
+                         hint="e.g. budget: {warmup_steps: 0}")
+    return budget
 
 
 def _resolve_error(exc: ValidationError, suite: Suite, task_index: int, variant: str | None, path: Path,
@@ -383,6 +405,8 @@ def _resolve_error(exc: ValidationError, suite: Suite, task_index: int, variant:
         field = str(err["loc"][0]) if err["loc"] else ""
         if field in overrides:
             where = f"--set {section}.{field}={overrides[field]}"
+        elif variant is not None and section == "budget" and field in (suite.variants[variant].get("budget") or {}):
+            where = f"{path}{_line_of(root, ('variants', variant, 'budget', field))}"
         elif variant is not None and field in suite.variants[variant]:
             where = f"{path}{_line_of(root, ('variants', variant, field))}"
         elif field in getattr(entry, section):

@@ -18,7 +18,7 @@ def _resolve(preset: str | None, overrides: dict, algo: str | None = None) -> sp
     base: dict = {} if preset is None else {"preset": preset}
     if algo is not None:
         base["algo"] = algo
-    return specs.resolve_agent([base], overrides, {})
+    return specs.resolve_agent([base], specs.split_variant(overrides)[0], {})  # a level's budget: is not the agent's
 
 
 @pytest.mark.parametrize("preset", PRESETS)
@@ -29,7 +29,10 @@ def test_every_level_resolves_under_every_preset(name: str, preset: str | None) 
     for overrides, levels in variants.values():
         agent = _resolve(preset, overrides)
         for field, value in FACTORS[name].levels[levels[name]].items():
-            assert getattr(agent, field) == value, (name, levels, field)
+            if field == "budget":  # a budget level (warmup): its fields are Budget fields
+                assert specs.Budget(**value).model_dump(include=set(value)) == value, (name, levels)
+            else:
+                assert getattr(agent, field) == value, (name, levels, field)
 
 
 @pytest.mark.parametrize("algo", list(SAC_FAMILY_ALGOS))
@@ -125,4 +128,6 @@ def test_factor_table_has_a_row_per_factor_with_paper_figure() -> None:
 def test_default_levels_are_levels() -> None:
     for f in FACTORS.values():
         assert set(f.default_levels) <= set(f.levels), f.name
-        assert set(f.fields) <= set(specs.AgentConfig.model_fields), f.name
+        assert set(f.fields) - {"budget"} <= set(specs.AgentConfig.model_fields), f.name
+        for level in f.levels.values():
+            assert set(level.get("budget", {})) <= set(specs.Budget.model_fields), f.name

@@ -242,3 +242,33 @@ def test_a_tiny_suite_runs_through_rlpd_run_and_report(tmp_path, minari_store):
     assert rd.read_status()["state"] == "done"
     result = CliRunner().invoke(app, ["report", str(out), "--out", str(tmp_path / "report")])
     assert result.exit_code == 0, result.output
+
+
+def test_a_variant_budget_and_the_warmup_factor(tmp_path):
+    from rlpd_cli import api
+    from rlpd_cli.errors import SuiteError
+    from rlpd_cli.specs import load_suite
+
+    suite = tmp_path / "s.yaml"
+    suite.write_text("name: s\nbudget: {steps: 100, pretrain_steps: 10, warmup_steps: 40}\n"
+                     "tasks: [pointmaze-umaze]\nvariants:\n  wsrl: {algo: wsrl}\n"
+                     "  cold: {algo: wsrl, budget: {warmup_steps: 0}, label: WSRL without warm-up}\n"
+                     "  rlpd: {budget: {steps: 50}}\n")
+    runs = {r.spec.variant: r.spec for r in api.plan(suite, tmp_path / "out")}
+    assert (runs["wsrl"].budget.warmup_steps, runs["cold"].budget.warmup_steps) == (40, 0)
+    assert runs["cold"].label == "WSRL without warm-up" and runs["cold"].agent == runs["wsrl"].agent
+    assert (runs["rlpd"].budget.steps, runs["rlpd"].budget.warmup_steps, runs["rlpd"].budget.pretrain_steps) == \
+        (50, None, 0)  # its own steps; the wsrl-only fields left out of its run id
+    # `rlpd ablate --factor warmup`: each level a WSRL variant with its own budget.warmup_steps
+    wsrl_suite = load_suite(suite, overrides=["agent.algo=wsrl"])
+    levels = {r.spec.variant: r.spec for r in api.plan_ablation(wsrl_suite, ["warmup"], ["0,5000"], tmp_path / "a")}
+    assert {v: s.budget.warmup_steps for v, s in levels.items()} == {"warmup=0": 0, "warmup=5000": 5000}
+    assert levels["warmup=0"].factors == {"warmup": "0"} and levels["warmup=0"].run_id == runs["cold"].run_id
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: s\ntasks: [pointmaze-umaze]\nvariants:\n  w:\n    algo: wsrl\n    budget:\n"
+                   "      warmup_step: 10\n")
+    with pytest.raises(SuiteError, match=r"bad.yaml:7: budget.warmup_step .*did you mean 'warmup_steps'"):
+        load_suite(bad)
+    bad.write_text("name: s\ntasks: [pointmaze-umaze]\nvariants:\n  w: {algo: wsrl, budget: 5}\n")
+    with pytest.raises(SuiteError, match="budget: must be a mapping"):
+        load_suite(bad)
