@@ -4,9 +4,9 @@
 
 Reads eval.csv of every finished run below RESULTS (as `rlpd report` does) and prints one markdown row per
 task × variant: seeds; seeds that solved (some evaluation >= 90); seeds that fell below 50 after solving
-(`rlpd report`'s "fell back after solving": >= 50 points below the best so far, from the first solve on);
-seeds that *ended* below 50; the first-solve steps; the last evaluation below 50 after a first solve (the
-end of the last dip); the final IQM [95 % CI] (the report's stratified bootstrap); and the mean wall time
+(issue 25's count; `rlpd report`'s "fell back after solving", >= 50 points below the best so far, is
+printed with it: 100 -> 50 is one but not the other); seeds that *ended* below 50; the first-solve steps;
+the last evaluation below 50 after a first solve (the end of the last dip); the final IQM [95 % CI] (the report's stratified bootstrap); and the mean wall time
 per run (status.json: the machine and its load are the reader's to state). --budget reads every curve up to
 that step, as if the suite had stopped there (a run's first N steps do not depend on its budget), e.g. the
 12k-step medium-maze runs at the quickstart's 8k. The per-seed numbers come from
@@ -31,7 +31,7 @@ from rlpd_cli.report.stats import bootstrap_ci  # noqa: E402
 from rlpd_cli.results import find_run_dirs  # noqa: E402
 
 BELOW = 50.0  # a score below this after a first solve is in a dip (the "ended < 50" threshold too)
-HEADER = ("| task | setting | seeds | solved (≥ 90) | fell back after solving (≥ 50 below its best) | ended < 50 "
+HEADER = ("| task | setting | seeds | solved (≥ 90) | fell < 50 after solving (fell back ≥ 50) | ended < 50 "
           "| first solve (step) | last dip (step) | final IQM [95 % CI] | wall per run |")
 
 
@@ -76,6 +76,7 @@ def rows(results: Path, budget: int | None = None, variants: list[str] | None = 
         out.append({
             "task": task, "variant": variant, "seeds": len(seeds),
             "solved": sum(st.solved for st in stab),
+            "below_50_after_solving": sum(not math.isnan(last_dip(s, v)) for _, s, v, _ in seeds),
             "fell_after_solving": sum(st.fell_back_after_solving for st in stab),
             "ended_below_50": int((finals < BELOW).sum()),
             "first_solve": [st.solved_step for st in stab],
@@ -90,7 +91,8 @@ def rows(results: Path, budget: int | None = None, variants: list[str] | None = 
 def markdown(row: dict) -> str:
     ci = (f"{row['final_iqm']:.0f} [{row['final_lo']:.0f}, {row['final_hi']:.0f}]"
           if not math.isnan(row["final_lo"]) else f"{row['final_iqm']:.0f}")
-    return (f"| {row['task']} | {row['variant']} | {row['seeds']} | {row['solved']} | {row['fell_after_solving']} "
+    return (f"| {row['task']} | {row['variant']} | {row['seeds']} | {row['solved']} "
+            f"| {row['below_50_after_solving']} ({row['fell_after_solving']}) "
             f"| {row['ended_below_50']} | {', '.join(_k(s) for s in row['first_solve'])} "
             f"| {', '.join(_k(s) for s in row['last_dip'])} | {ci} | "
             + ("–" if math.isnan(row["wall_s"]) else f"{row['wall_s']:.0f} s") + " |")

@@ -278,10 +278,14 @@ def test_the_settings_study_table_counts_hand_made_curves(tmp_path: Path, capsys
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     (row,) = module.main([str(tmp_path)])
-    assert (row["seeds"], row["solved"], row["fell_after_solving"], row["ended_below_50"]) == (3, 2, 2, 1)
+    assert (row["seeds"], row["solved"], row["below_50_after_solving"], row["fell_after_solving"],
+            row["ended_below_50"]) == (3, 2, 2, 2, 1)
     assert row["first_solve"][:2] == [1000.0, 2000.0] and math.isnan(row["first_solve"][2])
     assert row["last_dip"][:2] == [2000.0, 4000.0] and math.isnan(row["last_dip"][2])
     assert row["final_iqm"] == pytest.approx(np.mean([40, 100, 100]))  # IQM of 3 runs: their mean
-    assert "| pointmaze-large | z1 | 3 | 2 | 2 | 1 | 1k, 2k, – | 2k, 4k, – |" in capsys.readouterr().out
+    assert "| pointmaze-large | z1 | 3 | 2 | 2 (2) | 1 | 1k, 2k, – | 2k, 4k, – |" in capsys.readouterr().out
     (cut,) = module.main([str(tmp_path), "--budget", "4000"])
     assert (cut["ended_below_50"], cut["fell_after_solving"]) == (2, 2)  # seed 1 read at 4k: in its dip
+    write_run(tmp_path, "s", "pointmaze-large", "half", 0, steps, [0, 100, 50, 100, 100, 100])
+    half = [r for r in module.main([str(tmp_path)]) if r["variant"] == "half"][0]
+    assert (half["below_50_after_solving"], half["fell_after_solving"]) == (0, 1)  # 100 -> 50: fell back, not < 50
