@@ -9,18 +9,28 @@ OUT=${OUT:-results/evidence}
 # 1. RLPD vs the same agent without offline data vs SACfD, 10 seeds (the quickstart suite).
 rlpd run suites/quickstart.yaml --seeds 10 --out "$OUT/main"
 python benchmarks/collapse_stats.py "$OUT/main"      # per seed: first solve, dips, final (section 1b)
-# 1b. The same at the batch the quickstart had before issue 10's speed work (256), and at 64.
-rlpd run suites/quickstart.yaml --seeds 10 --set agent.batch_size=256 --out "$OUT/main-b256"
-rlpd run suites/quickstart.yaml --seeds 10 --variants rlpd --set agent.batch_size=64 --out "$OUT/main-b64"
+# 1b. The same at the batch the quickstart had before issue 10's speed work (256), and at 64, with the
+# quickstart agent of that time (clipped double Q and the entropy backup on; issue 25 turned both off).
+OLD_AGENT=(--set agent.num_min_qs=2 --set agent.backup_entropy=true)
+rlpd run suites/quickstart.yaml --seeds 10 "${OLD_AGENT[@]}" --set agent.batch_size=256 --out "$OUT/main-b256"
+rlpd run suites/quickstart.yaml --seeds 10 --variants rlpd "${OLD_AGENT[@]}" --set agent.batch_size=64 --out "$OUT/main-b64"
+rlpd run suites/quickstart.yaml --seeds 10 --variants rlpd "${OLD_AGENT[@]}" --out "$OUT/main-z2"   # section 1's old arm
 python benchmarks/collapse_stats.py "$OUT/main-b256"
 python benchmarks/collapse_stats.py "$OUT/main-b64"
 # 1b. The hypotheses for the dip after solving, 5 seeds each (issue 10).
 rlpd run suites/collapse.yaml --out "$OUT/collapse"
 python benchmarks/collapse_stats.py "$OUT/collapse"
+# 1c. Settings that hold on the large and the medium maze (issue 25), and the large-maze suite they chose.
+rlpd run benchmarks/settings/pointmaze-large.yaml --seeds 5 --out "$OUT/settings"
+rlpd run benchmarks/settings/pointmaze-medium.yaml --seeds 5 --variants quickstart,z1-noent --out "$OUT/settings"
+rlpd run suites/pointmaze-large.yaml --out "$OUT/settings"           # its rlpd runs are the study's z1-noent
+python benchmarks/settings_study.py "$OUT/settings/settings-large" --curves
+python benchmarks/settings_study.py "$OUT/settings/settings-medium" --curves
+python benchmarks/settings_study.py "$OUT/settings/pointmaze-large"
 # 2. LayerNorm on expert-only, narrow data (paper Fig. 7 setting).
 rlpd ablate --factor layernorm --suite suites/expert.yaml --seeds 5 --out "$OUT/layernorm"
 # 3. The share of offline data in every batch (paper Fig. 12): 0, 0.25, 0.5, 0.75, 1.0.
-rlpd ablate --factor sampling --seeds 3 --set agent.batch_size=256 --out "$OUT/sampling"
+rlpd ablate --factor sampling --seeds 3 "${OLD_AGENT[@]}" --set agent.batch_size=256 --out "$OUT/sampling"
 # 5. Prior SoTA: IQL + fine-tuning and BC against RLPD, 5 seeds (issue 11).
 rlpd run suites/prior-sota.yaml --out "$OUT/prior-sota"
 python benchmarks/collapse_stats.py "$OUT/prior-sota"

@@ -214,7 +214,19 @@ def test_agent_defaults_match_paper_table_1():
             cfg.hidden_dim, cfg.init_temperature) == (0.99, 3e-4, 3e-4, 10, 0.005, 20, 256, 1.0)
 
 
-@pytest.mark.parametrize("name", ["quickstart", "antmaze", "adroit", "locomotion"])
+@pytest.mark.parametrize("name", sorted(p.stem for p in (REPO / "suites").glob("*.yaml")))
 def test_shipped_suites_validate(name, tmp_path):
     suite = load_suite(REPO / "suites" / f"{name}.yaml")
     assert plan_suite(suite, tmp_path)
+
+
+def test_the_quickstart_and_the_large_maze_suite_use_the_settings_study_s_choice(tmp_path):
+    # issue 25 (docs/results.md 1c): the paper's sparse-reward switches; the large-maze suite's rlpd runs are the
+    # study's z1-noent runs (the same run ids), so the study's results are the suite's
+    for name in ("quickstart", "pointmaze-large"):
+        rlpd = next(r for r in plan_suite(load_suite(REPO / "suites" / f"{name}.yaml"), tmp_path) if r.spec.variant == "rlpd")
+        assert (rlpd.spec.agent.num_min_qs, rlpd.spec.agent.backup_entropy) == (1, False), name
+    study = load_suite(REPO / "benchmarks" / "settings" / "pointmaze-large.yaml")
+    z1 = {r.spec.seed: r.spec.run_id for r in plan_suite(study, tmp_path, variants=["z1-noent"])}
+    suite = load_suite(REPO / "suites" / "pointmaze-large.yaml")
+    assert {r.spec.seed: r.spec.run_id for r in plan_suite(suite, tmp_path, variants=["rlpd"])} == z1
