@@ -12,18 +12,16 @@ import numpy as np
 import pandas as pd
 import pytest
 from flax import serialization
-from typer.testing import CliRunner
 
 from rlpd_cli import agents
 from rlpd_cli.ablations import factor_variants
 from rlpd_cli.agents import calql
 from rlpd_cli.agents.config import AgentConfig, resolve_agent
-from rlpd_cli.cli import app
 from rlpd_cli.data import MixedSampler, OfflineData, ReplayBuffer
 from rlpd_cli.data.returns import mc_returns
-from rlpd_cli.results import RunDir, find_run_dirs
+from rlpd_cli.results import RunDir
 from rlpd_cli.specs import Budget, RunSpec, TaskEntry
-from tests.train_util import run_to_end
+from tests.train_util import run_one_run_suite, run_to_end
 
 # --------------------------------------------------------------------------------------------------------
 # The conservative term
@@ -152,18 +150,12 @@ BUDGET = Budget(steps=30, eval_every=30, eval_episodes=1, log_every=10, checkpoi
 
 
 def test_a_tiny_suite_runs_through_rlpd_run(tmp_path, minari_store):
-    suite = tmp_path / "calql.yaml"
-    suite.write_text(
+    rd, _ = run_one_run_suite(tmp_path, "calql", (
         "name: calql\nseeds: 1\n"
         "budget: {steps: 30, eval_every: 30, eval_episodes: 1, log_every: 10, checkpoint_every: 10, "
         "pretrain_steps: 40, pretrain_eval_every: 40}\n"
         "agent: {hidden_dim: 16, batch_size: 16, cql_n_actions: 4}\n"
-        "tasks: [pointmaze-umaze]\nvariants:\n  calql: {algo: calql}\n")
-    out = tmp_path / "out"
-    result = CliRunner().invoke(app, ["run", str(suite), "--out", str(out)])
-    assert result.exit_code == 0, result.output
-    (rd,) = find_run_dirs(out)
-    assert rd.read_status()["state"] == "done"
+        "tasks: [pointmaze-umaze]\nvariants:\n  calql: {algo: calql}\n"))
     ev, tr = pd.read_csv(rd.path / "eval.csv"), pd.read_csv(rd.path / "train.csv")
     assert list(ev["step"]) == [-40, 0, 30]
     assert list(tr["step"]) == [-30, -20, -10, 0, 10, 20, 30]  # pre-training at negative steps, then online

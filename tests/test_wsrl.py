@@ -16,9 +16,9 @@ from rlpd_cli import agents, train
 from rlpd_cli.agents import calql, iql, sac, wsrl
 from rlpd_cli.agents.config import AgentConfig, resolve_agent
 from rlpd_cli.cli import app
-from rlpd_cli.results import RunDir, find_run_dirs
+from rlpd_cli.results import RunDir
 from rlpd_cli.specs import Budget, RunSpec, TaskEntry
-from tests.train_util import run_to_end
+from tests.train_util import run_one_run_suite, run_to_end
 
 
 def test_the_preset_is_wsrl_and_pretrains_on_its_own_critic():
@@ -228,18 +228,13 @@ def test_resume_in_every_phase(tmp_path, minari_store, monkeypatch, pretrain):
 
 
 def test_a_tiny_suite_runs_through_rlpd_run_and_report(tmp_path, minari_store):
-    suite = tmp_path / "wsrl.yaml"
-    suite.write_text(
+    rd, out = run_one_run_suite(tmp_path, "wsrl", (
         "name: wsrl\nseeds: 1\n"
         "budget: {steps: 30, eval_every: 30, eval_episodes: 1, log_every: 10, checkpoint_every: 10, "
         "pretrain_steps: 20, pretrain_eval_every: 20, warmup_steps: 18}\n"
         "agent: {hidden_dim: 16, batch_size: 16, cql_n_actions: 4}\n"
-        "tasks: [pointmaze-umaze]\nvariants:\n  wsrl: {algo: wsrl, ensemble_size: 4}\n")
-    out = tmp_path / "out"
-    result = CliRunner().invoke(app, ["run", str(suite), "--out", str(out)])
-    assert result.exit_code == 0, result.output
-    (rd,) = find_run_dirs(out)
-    assert rd.read_status()["state"] == "done"
+        "tasks: [pointmaze-umaze]\nvariants:\n  wsrl: {algo: wsrl, ensemble_size: 4}\n"))
+    assert list(pd.read_csv(rd.path / "eval.csv")["step"]) == [-20, 0, 30]
     result = CliRunner().invoke(app, ["report", str(out), "--out", str(tmp_path / "report")])
     assert result.exit_code == 0, result.output
 
