@@ -16,8 +16,8 @@ Algorithms that pre-train (IQL + fine-tuning, Cal-QL, WSRL) first take budget.pr
 offline data alone (IQL's replay buffer holds nothing else yet; Cal-QL's symmetric sampler draws whole
 batches of offline rows then, `RunLoop.pretrain_sampler`), logged at steps −pretrain_steps … −1, then the
 online loop starts at step 0 (WSRL's with its fine-tuning learner, warm-started from the pre-trained one, and
-`online_warmup`'s steps of its frozen policy). Offline-only algorithms (BC) never step the env: each loop step is a gradient
-step on the offline data, and evaluation is their only env contact.
+`online_warmup`'s steps of its frozen policy). Offline-only algorithms (BC) never step the env: each loop step
+is a gradient step on the offline data, and evaluation is their only env contact.
 """
 
 from __future__ import annotations
@@ -79,8 +79,8 @@ def run(spec: RunSpec, run_dir: RunDir) -> LoopState:
     try:
         if pre_total and state.pretrain_step < pre_total:
             # gradient steps on the offline data alone, logged at step - pretrain_steps; step 0 is online's
-            loop.run(Phase(pre_total, pretrain=True, utd=agents.pretraining_config(cfg).utd, log_every=budget.log_every,
-                           eval_every=budget.pretrain_eval_every or budget.eval_every,
+            loop.run(Phase(pre_total, pretrain=True, utd=agents.pretraining_config(cfg).utd,
+                           log_every=budget.log_every, eval_every=budget.pretrain_eval_every or budget.eval_every,
                            checkpoint_every=budget.checkpoint_every, eval_at_end=False,
                            sampler=loop.pretrain_sampler))
             loop.agent = agents.end_pretraining(loop.agent, cfg)  # WSRL: its fine-tuning learner, warm-started
@@ -117,10 +117,9 @@ class Phase:
     A step advances `state.step` (`state.pretrain_step` when `pretrain`: logged at pretrain_step - total, so
     pre-training ends at step 0) by one. With an `env` it is one env step, uniform actions up to `warmup`
     (the client's `act` with `warmup_acts`) and the client's `act` after; past `warmup`, one jitted update of
-    `utd` gradient steps. A train row is
-    logged every `log_every` steps once there are update metrics; evaluations and checkpoints fall on
-    multiples of their interval (0: never) and on the phase's last step only where `eval_at_end` /
-    `checkpoint_at_end` say so. `check_every`: how often the update metrics are checked for NaN / inf.
+    `utd` gradient steps. A train row is logged every `log_every` steps once there are update metrics;
+    evaluations and checkpoints fall on multiples of their interval (0: never) and on the phase's last step only
+    where `eval_at_end` / `checkpoint_at_end` say so. `check_every`: how often the update metrics are checked for NaN / inf.
     """
 
     total: int
