@@ -41,7 +41,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from rlpd_cli.agents import calql, iql, sac
+from rlpd_cli.agents import calql, iql, kit, sac
 from rlpd_cli.agents.config import AgentConfig
 from rlpd_cli.agents.kit import ObsDim, TrainState
 from rlpd_cli.agents.networks import IQL_LOG_STD_MIN, LOG_STD_MAX
@@ -79,8 +79,8 @@ def warm_start(pretrained: Any, config: AgentConfig) -> sac.Agent:
         actor, temperature = pretrained.actor, pretrained.temperature
         critic_step = pretrained.critic_step
     elif isinstance(pretrained, iql.IQLAgent):
-        actor = TrainState(*_tanh_normal_from_gaussian(nets, pretrained.actor.params))
-        temperature = TrainState(*_fresh(nets.temperature.init(jax.random.PRNGKey(0))["params"], nets.temp_tx))
+        actor = _tanh_normal_from_gaussian(nets, pretrained.actor.params)
+        temperature = kit.fresh_state(nets.temperature, nets.temp_tx, jax.random.PRNGKey(0))  # no draw: α₀
         critic_step = jnp.copy(pretrained.step)  # IQL: one critic step per update (not the same buffer twice)
     else:
         raise TypeError(f"wsrl warm-starts from a Cal-QL or IQL agent, not {type(pretrained).__name__}")
@@ -89,18 +89,14 @@ def warm_start(pretrained: Any, config: AgentConfig) -> sac.Agent:
                      config=config, obs_dim=pretrained.obs_dim, act_dim=pretrained.act_dim)
 
 
-def _fresh(params: Any, tx: Any) -> tuple[Any, Any]:
-    return params, tx.init(params)
-
-
-def _tanh_normal_from_gaussian(nets: sac.Nets, gaussian: dict[str, Any]) -> tuple[Any, Any]:
+def _tanh_normal_from_gaussian(nets: sac.Nets, gaussian: dict[str, Any]) -> TrainState:
     """TanhNormalPolicy params from IQL's GaussianPolicy params: the trunk and mean head as they are, the
     log σ head with a zero kernel and IQL's (clipped) log σ as its bias; and a fresh Adam state for them."""
     log_std = jnp.clip(gaussian["log_std"], IQL_LOG_STD_MIN, LOG_STD_MAX)
     mean = gaussian["mean"]
     params = {**{k: v for k, v in gaussian.items() if k not in ("mean", "log_std")},
               "mean": mean, "log_std": {"kernel": jnp.zeros_like(mean["kernel"]), "bias": log_std}}
-    return _fresh(params, nets.actor_tx)
+    return TrainState(params, nets.actor_tx.init(params))
 
 
 __all__ = ["TRAIN_METRICS", "create_agent", "eval_actions", "pretraining_config", "sample_actions", "update",
