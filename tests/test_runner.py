@@ -244,6 +244,50 @@ def test_sigterm_to_a_background_launcher_stops_it_like_ctrl_c(tmp_path, minari_
         os.kill(status["pid"], 0)
 
 
+def test_a_signal_during_the_launchers_clean_up_still_leaves_every_run_resumable(tmp_path):
+    """Ctrl-C twice, or `pkill` hitting the launcher as well as a wrapper that forwards the signal: a signal
+    that lands while the launcher kills a straggler must not leave the run `running` with a dead pid."""
+    from types import SimpleNamespace
+
+    from rlpd_cli.launch import local
+    from rlpd_cli.results import RunDir
+
+    class SignalledOnWait:  # a worker that ignores SIGINT; the first wait() is interrupted by another signal
+        def __init__(self):
+            self.proc = subprocess.Popen([sys.executable, "-c", "import signal, time; "
+                                          "signal.signal(signal.SIGINT, signal.SIG_IGN); time.sleep(60)"],
+                                         start_new_session=True)
+            self.pid, self.waits = self.proc.pid, 0
+
+        def poll(self):
+            return self.proc.poll()
+
+        def wait(self):
+            self.waits += 1
+            if self.waits == 1:
+                raise KeyboardInterrupt
+            return self.proc.wait()
+
+    runs = []
+    for i in range(2):
+        rd = RunDir(tmp_path / f"run{i}")
+        rd.path.mkdir()
+        proc = SignalledOnWait()
+        rd.update_status(state="running", pid=proc.pid)
+        runs.append(local._Active(SimpleNamespace(run_dir=rd), proc, i))
+    time.sleep(0.5)  # both have installed their SIG_IGN
+    view = SimpleNamespace(refresh=lambda: None)
+    old_grace = local.GRACE_S
+    local.GRACE_S = 0.5
+    try:
+        local._stop(runs, view)
+    finally:
+        local.GRACE_S = old_grace
+    for item in runs:
+        assert item.proc.poll() is not None and item.proc.waits == 2  # killed, and waited for after the signal
+        assert item.run.run_dir.read_status()["state"] == "interrupted"
+
+
 def test_a_signal_to_the_worker_alone_is_an_interruption_not_a_failure(tmp_path, minari_store):
     """SIGINT to a worker (not to the launcher: `kill -INT <pid>` from status.json, a preempting scheduler) stops
     that run at a checkpoint; the launcher says it was interrupted and how to resume, and exits 130."""

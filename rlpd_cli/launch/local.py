@@ -77,21 +77,28 @@ def _start(run: PlannedRun, slot: int, cpus: list[int]) -> _Active:
 
 
 def _stop(active: list[_Active], view: ProgressView) -> None:
-    """Ask every worker to checkpoint and stop (SIGINT), then kill stragglers after a grace period."""
-    for item in active:
-        _signal(item.proc, signal.SIGINT)
-    deadline = time.time() + GRACE_S
+    """Ask every worker to checkpoint and stop (SIGINT), then kill stragglers after a grace period. A further
+    Ctrl-C or SIGTERM ends the wait; one during the clean-up is absorbed, so that every run still gets its
+    status (`interrupted`, resumable) and no worker is left behind."""
     try:
+        for item in active:
+            _signal(item.proc, signal.SIGINT)
+        deadline = time.time() + GRACE_S
         while any(item.proc.poll() is None for item in active) and time.time() < deadline:
             view.refresh()
             time.sleep(POLL_S)
     except KeyboardInterrupt:
         pass  # a second Ctrl-C: stop waiting
     for item in active:
-        if item.proc.poll() is None:
-            _signal(item.proc, signal.SIGKILL)
-            item.proc.wait()
-        mark_interrupted(item.run.run_dir)
+        while True:
+            try:
+                if item.proc.poll() is None:
+                    _signal(item.proc, signal.SIGKILL)
+                    item.proc.wait()
+                mark_interrupted(item.run.run_dir)
+                break
+            except KeyboardInterrupt:
+                continue  # yet another signal: finish this worker's clean-up all the same
 
 
 def _signal(proc: subprocess.Popen, sig: signal.Signals) -> None:
