@@ -371,13 +371,14 @@ def backend_names() -> tuple[str, ...]:
 
 def config_reference() -> dict[str, list[dict[str, Any]]]:
     """What `rlpd config --format json` prints: {"fields": every agent.* field, "budget": every budget.* field
-    (each {field, default, meaning}), "presets": [{preset, fields}] (domain presets, algorithms, IQL's and
-    Cal-QL's official per-domain configs)}."""
+    (each {field, default, meaning}), "presets": [{preset, fields}] (domain presets, algorithms, IQL's,
+    Cal-QL's and WSRL's official per-domain configs)}."""
     from rlpd_cli.agents.config import (
         ALGO_PRESETS,
         CALQL_DOMAIN_PRESETS,
         DOMAIN_PRESETS,
         IQL_DOMAIN_PRESETS,
+        WSRL_DOMAIN_PRESETS,
         AgentConfig,
     )
     from rlpd_cli.specs import Budget
@@ -393,6 +394,8 @@ def config_reference() -> dict[str, list[dict[str, Any]]]:
                 for name, values in IQL_DOMAIN_PRESETS.items()]
     presets += [{"preset": f"algo: calql or wsrl + preset: {name} (official Cal-QL and WSRL scripts)",
                  "fields": values} for name, values in CALQL_DOMAIN_PRESETS.items()]
+    presets += [{"preset": f"algo: wsrl + preset: {name} (official WSRL scripts: CQL pre-training)", "fields": values}
+                for name, values in WSRL_DOMAIN_PRESETS.items()]
     return {"fields": fields, "budget": budget, "presets": presets}
 
 

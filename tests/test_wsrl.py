@@ -38,6 +38,13 @@ def test_the_preset_is_wsrl_and_pretrains_on_its_own_critic():
     ant = resolve_agent([], {"algo": "wsrl", "preset": "antmaze"})
     assert (ant.critic_num_layers, ant.num_layers, ant.num_min_qs, ant.train_reward_scale, ant.cql_lagrange) == \
         (4, 2, 2, 10.0, True)
+    # locomotion: the official WSRL pre-trains with CQL there (no bound); Cal-QL itself keeps its bound
+    loco = [{"preset": "locomotion"}]
+    assert not resolve_agent(loco, {"algo": "wsrl"}).calql_bound
+    assert not agents.pretraining_config(resolve_agent(loco, {"algo": "wsrl"})).calql_bound
+    assert resolve_agent(loco, {"algo": "calql"}).calql_bound
+    assert resolve_agent(loco, {"algo": "wsrl", "calql_bound": True}).calql_bound  # the variant wins
+    assert resolve_agent([{"preset": "antmaze"}], {"algo": "wsrl"}).calql_bound
     assert resolve_agent([], {"algo": "wsrl", "offline_ratio": 0.5}).offline_batch_size == 128  # with retention
     with pytest.raises(ValueError, match="symmetric"):
         resolve_agent([], {"algo": "wsrl", "buffer": "initialize"})

@@ -116,6 +116,12 @@ CALQL_DOMAIN_PRESETS: dict[str, dict[str, Any]] = {
     "adroit": {"cql_alpha": 1.0, "num_layers": 2, "critic_num_layers": 3, "hidden_dim": 512,
                "train_reward_scale": 10.0, "train_reward_bias": 5.0},
 }
+# WSRL's own per-domain values on top of those (algo: wsrl with `preset`). Source: the official README and
+# experiments/scripts/locomotion/launch_cql_finetune.sh: on locomotion the pre-training is CQL, not Cal-QL
+# ("MC returns are hard to estimate"; config locomotion_cql, cql_alpha 5, 2 x 256 networks).
+WSRL_DOMAIN_PRESETS: dict[str, dict[str, Any]] = {
+    "locomotion": {"calql_bound": False},
+}
 # Algorithms with an offline pre-training phase (budget.pretrain_steps), and those that never touch the env
 # except to evaluate (budget.steps counts gradient steps for them).
 PRETRAINING_ALGOS = ("iql_finetune", "calql", "wsrl")
@@ -314,6 +320,8 @@ def resolve_agent(base: list[dict[str, Any]], variant: dict[str, Any] | None = N
         algo_fields = {**algo_fields, **IQL_DOMAIN_PRESETS.get(preset, {})}
     if algo in ("calql", "wsrl") and isinstance(preset, str):
         algo_fields = {**algo_fields, **CALQL_DOMAIN_PRESETS.get(preset, {})}
+    if algo == "wsrl" and isinstance(preset, str):
+        algo_fields = {**algo_fields, **WSRL_DOMAIN_PRESETS.get(preset, {})}
     resolved: dict[str, Any] = dict(domain)
     for layer in base:
         resolved.update(layer or {})
