@@ -5,6 +5,8 @@ in every phase."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -274,3 +276,32 @@ def test_a_variant_budget_and_the_warmup_factor(tmp_path):
     bad.write_text("name: s\ntasks: [pointmaze-umaze]\nvariants:\n  w: {algo: wsrl, budget: 5}\n")
     with pytest.raises(SuiteError, match="budget: must be a mapping"):
         load_suite(bad)
+
+
+def test_the_cost_benchmark_times_every_phase_at_the_suites_own_settings(tmp_path):
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "after_rlpd_cost.py"
+    spec = importlib.util.spec_from_file_location("after_rlpd_cost", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    suite = tmp_path / "s.yaml"
+    suite.write_text("name: s\nbudget: {steps: 100, start_training: 30, pretrain_steps: 10, warmup_steps: 40}\n"
+                     "agent: {hidden_dim: 8, batch_size: 4, utd: 2, cql_n_actions: 2}\n"
+                     "tasks: [pointmaze-umaze]\nvariants:\n  rlpd: {}\n  calql: {algo: calql}\n"
+                     "  wsrl: {algo: wsrl}\n  iql: {algo: iql_finetune}\n")
+    result = module.main([str(suite), "--calls", "1", "--rounds", "1"])
+    rows = {(r["variant"], r["phase"]): r for r in result["rows"]}
+    assert set(rows) == {("rlpd", "online"), ("calql", "pre-training"), ("calql", "online"),
+                         ("wsrl", "pre-training"), ("wsrl", "online"), ("iql", "pre-training"), ("iql", "online")}
+    # the calls a run makes: pre-training steps, then one per env step after the warm-up
+    assert {k: r["calls"] for k, r in rows.items()} == {
+        ("rlpd", "online"): 70, ("calql", "pre-training"): 10, ("calql", "online"): 100,
+        ("wsrl", "pre-training"): 10, ("wsrl", "online"): 60, ("iql", "pre-training"): 10, ("iql", "online"): 100}
+    pre = rows[("wsrl", "pre-training")]
+    assert (pre["learner"], pre["critics"], pre["layer_norm"], pre["utd"]) == ("calql", 10, True, 1)  # its own critic
+    assert rows[("wsrl", "online")]["utd"] == 4 and rows[("calql", "online")]["critics"] == 2
+    for r in rows.values():
+        assert r["s_per_call"] > 0 and r["hours"] == pytest.approx(r["s_per_call"] * r["calls"] / 3600)
+    assert result["hours_per_run"]["pointmaze-umaze/wsrl"] == pytest.approx(
+        rows[("wsrl", "pre-training")]["hours"] + rows[("wsrl", "online")]["hours"])

@@ -1,0 +1,127 @@
+"""Learner time per run of each variant of a suite, phase by phase: what RLPD, Cal-QL, WSRL and IQL + fine-tuning
+cost at a suite's own settings (issue 28; docs/results.md section 8, docs/suites.md).
+
+    python benchmarks/after_rlpd_cost.py suites/after-rlpd.yaml
+    python benchmarks/after_rlpd_cost.py suites/after-rlpd-antmaze.yaml --calls 2 --rounds 2   # paper scale
+
+For every task and variant of the suite (seed 0, resolved exactly as `rlpd run` resolves it), one jitted
+`rlpd_cli.agents.update` call of each phase's learner is timed on a random batch of the task's shapes: the
+pre-training learner (Cal-QL, IQL, or WSRL's Cal-QL / CQL on its own ensemble), `budget.pretrain_steps` calls,
+and the online learner, one call per env step after the warm-up (`rlpd_cli.train.online_warmup`: RLPD's random
+steps, WSRL's frozen-policy steps). The learners are timed in interleaved rounds so that load from other
+processes hits them alike; the table gives the median seconds per call and the learner hours of one run,
+calls × seconds. Env steps, evaluation and checkpoints are not counted (a few percent at paper scale; the
+CPU suites' measured wall times are in docs/results.md). Needs the tasks' envs (their obs / action sizes),
+not their datasets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from rlpd_cli import agents  # noqa: E402
+from rlpd_cli.plan import plan_suite  # noqa: E402
+from rlpd_cli.specs import load_suite  # noqa: E402
+from rlpd_cli.tasks import get_task  # noqa: E402
+from rlpd_cli.train import online_warmup  # noqa: E402
+from tests.agent_util import make_batch  # noqa: E402
+
+
+def units(suite_path: str, tasks: list[str] | None) -> list[dict]:
+    """One entry per (task, variant, phase): the config, the task's shapes and the calls a run makes."""
+    out = []
+    for run in plan_suite(load_suite(suite_path), Path("/nonexistent"), seeds=[0], tasks=tasks):
+        spec = run.spec
+        task = get_task(spec.task)
+        obs, act = task.obs_dim, task.act_dim
+        task.close()
+        cfg, budget = spec.agent, spec.budget
+        common = {"task": spec.task.name, "variant": spec.variant, "obs": obs, "act": act}
+        if cfg.pretrains and budget.pretrain_steps:
+            pre = agents.pretraining_config(cfg)
+            out.append({**common, "phase": "pre-training", "learner": pre.algo, "config": pre, "pretraining": True,
+                        "calls": budget.pretrain_steps})
+        warmup, _ = online_warmup(spec)
+        calls = budget.steps if cfg.offline_only else max(budget.steps - warmup, 0)
+        out.append({**common, "phase": "online", "learner": cfg.algo, "config": cfg, "pretraining": False,
+                    "calls": calls})
+    return out
+
+
+def batch_for(config, obs: int, act: int) -> dict[str, np.ndarray]:
+    batch = make_batch(config, obs, act)
+    if config.uses_mc_returns:  # Cal-QL's rows carry V_MC (finite: the bound is computed on every row)
+        batch["mc_returns"] = np.zeros_like(batch["rewards"])
+    return batch
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("suite")
+    parser.add_argument("--tasks", default=None, help="comma-separated subset of the suite's tasks")
+    parser.add_argument("--calls", type=int, default=10, help="timed calls per learner per round")
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    args = parser.parse_args(argv)
+
+    todo = units(args.suite, args.tasks.split(",") if args.tasks else None)
+    state = []
+    for u in todo:
+        config = u["config"]
+        agent = agents.create_agent(config, u["obs"], u["act"], seed=0)  # the phase's own learner
+        batch = batch_for(config, u["obs"], u["act"])
+        start = time.perf_counter()
+        agent, metrics = agents.update(agent, batch)
+        float(next(iter(metrics.values())))
+        u["first_call_s"] = time.perf_counter() - start
+        state.append([agent, batch, []])
+    load_before = os.getloadavg()[0]
+    for _ in range(args.rounds):
+        for entry in state:
+            agent, batch, times = entry
+            start = time.perf_counter()
+            for _ in range(args.calls):
+                agent, metrics = agents.update(agent, batch)
+            float(next(iter(metrics.values())))
+            times.append((time.perf_counter() - start) / args.calls)
+            entry[0] = agent
+    rows = []
+    for u, (_, _, times) in zip(todo, state, strict=True):
+        s = statistics.median(times)
+        c = u["config"]
+        rows.append({"task": u["task"], "variant": u["variant"], "phase": u["phase"], "learner": u["learner"],
+                     "critics": c.ensemble_size, "layer_norm": c.critic_layer_norm,
+                     "critic_layers": c.critic_num_layers or c.num_layers, "hidden": c.hidden_dim,
+                     "batch": c.batch_size, "utd": c.utd, "s_per_call": s, "calls": u["calls"],
+                     "hours": s * u["calls"] / 3600, "first_call_s": u["first_call_s"]})
+    result = {"suite": args.suite, "load_before": load_before, "load_after": os.getloadavg()[0],
+              "cpus": os.cpu_count(), "rows": rows}
+    print(f"{args.suite}: learner time per run (seed 0), load {load_before:.1f} -> {result['load_after']:.1f} "
+          f"on {os.cpu_count()} CPUs")
+    print(f"{'task':<24}{'variant':<10}{'phase':<14}{'learner':<14}{'critic':<18}{'batch':>6}{'utd':>4}"
+          f"{'s / call':>10}{'calls':>10}{'hours':>9}")
+    totals: dict[tuple[str, str], float] = {}
+    for r in rows:
+        critic = f"{r['critics']} x {r['critic_layers']}x{r['hidden']}{' LN' if r['layer_norm'] else ''}"
+        print(f"{r['task']:<24}{r['variant']:<10}{r['phase']:<14}{r['learner']:<14}{critic:<18}{r['batch']:>6}"
+              f"{r['utd']:>4}{r['s_per_call']:>10.4f}{r['calls']:>10,}{r['hours']:>9.2f}")
+        totals[(r["task"], r["variant"])] = totals.get((r["task"], r["variant"]), 0.0) + r["hours"]
+    print("learner hours per run: " + ", ".join(f"{t}/{v} {h:.2f}" for (t, v), h in totals.items()))
+    result["hours_per_run"] = {f"{t}/{v}": h for (t, v), h in totals.items()}
+    if args.json:
+        print(json.dumps(result))
+    return result
+
+
+if __name__ == "__main__":
+    main()
