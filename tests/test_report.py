@@ -203,6 +203,12 @@ def test_budgets_and_steps_to_threshold(report) -> None:
     assert off["score_at_100"] == pytest.approx(25.0)   # running seed has no value at 40k: not extrapolated
     assert np.isnan(row["steps_to_50"])
     assert _row(result, "antmaze-umaze-v2", "rlpd")["steps_to_50"] == 40_000
+    # IQM [95 % CI] at 50 % of the budget (20k): seeds at 5, 10, 15, 20 -> mean(10, 15)
+    assert row["iqm_at_50"] == pytest.approx(12.5) and row["iqm_at_50_lo"] <= 12.5 <= row["iqm_at_50_hi"]
+    assert off["iqm_at_50"] == pytest.approx(15.0)  # 7.5, 12.5, 17.5 and the running seed's 45 -> mean(12.5, 17.5)
+    every = result.summary[(result.summary["scope"] == "all") & (result.summary["variant"] == "rlpd")].iloc[0]
+    assert every["iqm_at_50"] == pytest.approx(trim_mean([5.0, 10, 15, 20, 30], 0.25))  # both tasks' seeds, pooled
+    assert np.isnan(_row(result, "antmaze-umaze-v2", "rlpd")["iqm_at_50_lo"])  # one seed: no CI
 
 
 def test_in_progress_runs_are_included_and_marked(report) -> None:

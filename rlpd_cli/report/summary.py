@@ -141,6 +141,7 @@ def summarize(scores: Scores, reference: str | None, threshold: float = 50.0, se
 def _columns(threshold: float) -> list[str]:
     return ["scope", "domain", "task", "variant", "n", "n_tasks", "running", "excluded", "final_mean", "final_std",
             "iqm", "iqm_lo", "iqm_hi", "budget_step", *[f"score_at_{int(b * 100)}" for b in BUDGETS],
+            "iqm_at_50", "iqm_at_50_lo", "iqm_at_50_hi",
             f"steps_to_{threshold:g}", "success", "poi", "poi_lo", "poi_hi", *STABILITY_COLUMNS, "score_kind"]
 
 
@@ -172,6 +173,7 @@ def _task_row(scores: Scores, task: str, variant: str, ref: str | None, threshol
     }
     for b in BUDGETS:
         row[f"score_at_{int(b * 100)}"] = float(np.nanmean([curves.value_at(r, b * budget) for r in runs.values()]))
+    row.update(_iqm_at_half({task: list(runs.values())}, {task: budget}, seed))
     row.update(_poi(scores, [task], variant, ref, seed))
     row.update(_stability(scores, [task], variant, seed))
     return row
@@ -202,9 +204,19 @@ def _group_row(scores: Scores, scope: str, name: str, tasks: list[str], variant:
             step = b * scores.common_step(t)
             vals.append(np.nanmean([curves.value_at(r, step) for r in scores.runs[(t, variant)].values()]))
         row[f"score_at_{int(b * 100)}"] = float(np.nanmean(vals))
+    row.update(_iqm_at_half({t: list(scores.runs[(t, variant)].values()) for t in tasks},
+                            {t: scores.common_step(t) for t in tasks}, seed))
     row.update(_poi(scores, tasks, variant, ref, seed))
     row.update(_stability(scores, tasks, variant, seed))
     return row
+
+
+def _iqm_at_half(runs: dict[str, list], budgets: dict[str, float], seed: int) -> dict[str, float]:
+    """IQM [95 % CI] of the seeds' scores at 50 % of each task's budget (stratified over the tasks), the
+    mid-budget comparison beside the final one; a seed not yet there counts as missing, not as 0."""
+    per_task = [np.array([curves.value_at(r, 0.5 * budgets[t]) for r in rs], float) for t, rs in runs.items()]
+    ci = stats.bootstrap_ci(per_task, "iqm", seed=seed)
+    return {"iqm_at_50": ci.point, "iqm_at_50_lo": ci.lo, "iqm_at_50_hi": ci.hi}
 
 
 def _domain(scores: Scores, task: str) -> str:

@@ -115,6 +115,7 @@ def display_frame(summary: pd.DataFrame, reference: str | None, threshold: float
     })
     for b in BUDGETS:
         out[f"@{int(b * 100)}%"] = summary[f"score_at_{int(b * 100)}"].map(_num)
+    out["IQM @50% [95% CI]"] = summary.apply(lambda row: _point_ci(row, "iqm_at_50"), axis=1)
     out[f"steps to {threshold:g}"] = summary[f"steps_to_{threshold:g}"].map(fmt_steps)
     if summary["success"].notna().any():
         out["success"] = summary["success"].map(lambda x: "–" if not math.isfinite(x) else f"{x:.2f}")
