@@ -361,3 +361,21 @@ def test_resources_table_reports_wall_time_speed_and_memory(tmp_path: Path) -> N
     # 40,000 steps in 100 s and in 300 s: mean of 400 and 133.3 steps/s
     assert abs(float(row["env_steps_per_s_mean"]) - (400 + 40_000 / 300) / 2) < 1e-3
     assert "| pointmaze-umaze | rlpd | 2 | 40,000 | 200 s / 300 s |" in (result.out / "resources.md").read_text()
+
+
+def test_seeds_still_pretraining_give_no_score_at_an_online_step_and_no_warning(tmp_path) -> None:
+    """Cal-QL / WSRL seeds evaluated only at negative (pre-training) steps so far: the budget columns are
+    empty for them, and the user's terminal shows no numpy RuntimeWarning."""
+    import warnings
+
+    for seed in range(2):
+        write_run(tmp_path, "s", "pointmaze-umaze", "rlpd", seed, [0, 1000, 2000], [0.0, 50.0, 100.0],
+                  budget_steps=2000)
+        write_run(tmp_path, "s", "pointmaze-umaze", "wsrl", seed, [-2000, -1000], [10.0, 30.0], state="running",
+                  budget_steps=2000, pretrain_steps=2000)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        result = build_report(tmp_path, out=tmp_path / "report", formats=("png",), console=Console(record=True))
+    row = _row(result, "pointmaze-umaze", "wsrl")
+    assert np.isnan(row["score_at_50"]) and np.isnan(row["iqm_at_50"])
+    assert _row(result, "pointmaze-umaze", "rlpd")["iqm_at_50"] == pytest.approx(50.0)

@@ -27,6 +27,7 @@ Definitions (also in docs/report.md, which explains every column, and in the doc
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -172,7 +173,7 @@ def _task_row(scores: Scores, task: str, variant: str, ref: str | None, threshol
         "success": _final_success(scores, task, variant), "score_kind": scores.kind.get(task, "normalized"),
     }
     for b in BUDGETS:
-        row[f"score_at_{int(b * 100)}"] = float(np.nanmean([curves.value_at(r, b * budget) for r in runs.values()]))
+        row[f"score_at_{int(b * 100)}"] = _mean_of_finite([curves.value_at(r, b * budget) for r in runs.values()])
     row.update(_iqm_at_half({task: list(runs.values())}, {task: budget}, seed))
     row.update(_poi(scores, [task], variant, ref, seed))
     row.update(_stability(scores, [task], variant, seed))
@@ -202,13 +203,20 @@ def _group_row(scores: Scores, scope: str, name: str, tasks: list[str], variant:
         vals = []
         for t in tasks:
             step = b * scores.common_step(t)
-            vals.append(np.nanmean([curves.value_at(r, step) for r in scores.runs[(t, variant)].values()]))
-        row[f"score_at_{int(b * 100)}"] = float(np.nanmean(vals))
+            vals.append(_mean_of_finite([curves.value_at(r, step) for r in scores.runs[(t, variant)].values()]))
+        row[f"score_at_{int(b * 100)}"] = _mean_of_finite(vals)
     row.update(_iqm_at_half({t: list(scores.runs[(t, variant)].values()) for t in tasks},
                             {t: scores.common_step(t) for t in tasks}, seed))
     row.update(_poi(scores, tasks, variant, ref, seed))
     row.update(_stability(scores, tasks, variant, seed))
     return row
+
+
+def _mean_of_finite(values: list[float]) -> float:
+    """The mean of the finite values; NaN (and no RuntimeWarning on the user's terminal) when there is none, as
+    for seeds still pre-training, which have no score at an online step yet."""
+    finite = [v for v in values if math.isfinite(v)]
+    return float(np.mean(finite)) if finite else float("nan")
 
 
 def _iqm_at_half(runs: dict[str, list], budgets: dict[str, float], seed: int) -> dict[str, float]:
