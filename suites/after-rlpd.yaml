@@ -4,9 +4,14 @@
 # Each method keeps its published recipe (its `algo:` preset, `rlpd config`): Cal-QL a twin critic at UTD 1 on
 # 50/50 batches; WSRL Cal-QL pre-training on its 10-critic LayerNorm ensemble, a warm-up of its frozen policy,
 # then RLPD's learner at UTD 4 with no offline data; IQL + fine-tuning with the data in its buffer. They share
-# the suite's widths (2 x 64), batch and budget: 20k offline gradient steps for the three that pre-train
-# (logged at negative steps, shaded in the report), then the online budget. RLPD is the quickstart's agent
-# (PointMaze) and locomotion-cpu's (HalfCheetah).
+# the suite's widths (2 x 64), batch and budget: 20k offline gradient steps on PointMaze (10k on HalfCheetah) for
+# the three that pre-train (logged at negative steps, shaded in the report), then the online budget. 20k, not
+# less: after 5k, Cal-QL's values were still far from the data's returns and its fine-tuning fell to 0
+# (docs/results.md section 8). WSRL's pre-training is the slow part: Cal-QL (CQL on locomotion, the official
+# WSRL's rule) on its 10-critic LayerNorm ensemble, 31 Q evaluations per row and critic: ~16 steps/s alone
+# on a 2-core AMD EPYC, ~10 with two workers (the twin-critic Cal-QL: ~290), so ~33 min per PointMaze run.
+# `python benchmarks/after_rlpd_cost.py suites/after-rlpd.yaml` prints every phase's cost.
+# RLPD is the quickstart's agent (PointMaze) and locomotion-cpu's (HalfCheetah).
 #   rlpd run suites/after-rlpd.yaml --seeds 5
 #   rlpd report results/after-rlpd
 name: after-rlpd
@@ -22,12 +27,15 @@ agent:
   init_temperature: 0.1
 tasks:
   - name: pointmaze-medium
-    # the quickstart's agent; IQL's sparse goal-reaching values (its AntMaze config)
-    agent: {num_min_qs: 2, batch_size: 96, expectile: 0.9, awr_beta: 10.0}
+    # the quickstart's agent (the paper's sparse-reward switches: Z = 1, no entropy backup); IQL's sparse
+    # goal-reaching values (its AntMaze config). Cal-QL and WSRL keep their own presets' Z and backup.
+    agent: {num_min_qs: 1, backup_entropy: false, batch_size: 96, expectile: 0.9, awr_beta: 10.0}
   - name: halfcheetah-medium-gen
     # locomotion-cpu's agent (Table 2's locomotion switches; IQL's locomotion values come with the preset)
     agent: {preset: locomotion}
-    budget: {steps: 10000, eval_every: 1000, eval_episodes: 5, log_every: 500, checkpoint_every: 5000}
+    # 10k offline steps here: WSRL's pre-training at this batch (256) costs ~0.2 s a step on one core
+    budget: {steps: 10000, eval_every: 1000, eval_episodes: 5, log_every: 500, checkpoint_every: 5000,
+             pretrain_steps: 10000, pretrain_eval_every: 2500}
 variants:
   rlpd: {label: RLPD}
   calql: {algo: calql, label: Cal-QL}
