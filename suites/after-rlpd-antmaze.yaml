@@ -6,8 +6,8 @@
 # WSRL's (Cal-QL pre-training on its 10-critic LayerNorm ensemble of 4 x 256, 5k warm-up steps of the frozen
 # policy, then UTD 4 with no offline data); IQL's AntMaze fine-tuning config (2 x 256). The budgets are the WSRL
 # release's AntMaze comparison: 1M offline gradient steps for the three that pre-train, then 500k env steps.
-# One batch size per run (256): the official WSRL fine-tunes at 1,024 (`--set agent.batch_size=1024` on the
-# wsrl variant's runs gives that, at 4x the pre-training cost).
+# Batch 256 rows per critic step for every method, the official WSRL's too (its --batch_size 1024 at UTD 4 is
+# split into four critic minibatches of 256).
 # Datasets: `rlpd data download D4RL/antmaze/large-diverse-v1` (and medium-diverse) on a machine with internet.
 # Cost: `python benchmarks/after_rlpd_cost.py suites/after-rlpd-antmaze.yaml` (docs/suites.md gives it).
 name: after-rlpd-antmaze

@@ -76,8 +76,9 @@ ALGO_PRESETS: dict[str, dict[str, Any]] = {
     # Source: the official code github.com/zhouzypaul/wsrl, experiments/configs/wsrl_config.py (critic ensemble
     # 10, subsample 2, LayerNorm; on sac_config.py: actor and temperature lr 1e-4, critic lr 3e-4, no entropy
     # backup, target entropy -|A|) and experiments/scripts/*/launch_wsrl_finetune.sh (utd 4, offline_data_ratio 0,
-    # warmup_steps 5000; batch 1024, which this preset leaves to the suite, as the batch of the pre-training too:
-    # the official pre-training runs at batch 256). Pre-training is README "Pre-training" (Cal-QL --use_redq:
+    # warmup_steps 5000; --batch_size 1024, which the official `update_high_utd` splits into 4 critic minibatches
+    # of 256: batch_size 256 here, rows per critic step as in rlpd, left to the suite, as in the pre-training,
+    # whose official batch is 256 too). Pre-training is README "Pre-training" (Cal-QL --use_redq:
     # the same 10-critic LayerNorm ensemble, so the fine-tuning critic is the pre-trained one).
     # cql_max_target_backup: the official Cal-QL's, for the pre-training (sac.py's fine-tuning has none).
     "wsrl": {"buffer": "symmetric", "offline_ratio": 0.0, "ensemble_size": 10, "num_min_qs": 2,

@@ -28,7 +28,8 @@ log σ: the deterministic action tanh μ(s) is IQL's exactly; its optimiser stat
 
 What is WSRL's preset (config.ALGO_PRESETS["wsrl"]) and what comes from the suite: the preset sets E 10, Z 2,
 LayerNorm, UTD 4, offline_ratio 0, no entropy backup, actor and temperature learning rates 1e-4 and target
-entropy −|A| (default_target_entropy); the batch size (official 1,024 in fine-tuning, 256 in pre-training),
+entropy −|A| (default_target_entropy); the batch size (rows per critic step: official 256 in both phases, its
+fine-tuning's --batch_size 1024 being split into UTD 4 minibatches),
 widths and depths (per domain with `preset`: config.CALQL_DOMAIN_PRESETS) come from the suite. Not
 reproduced: the official WSRL networks' LayerNorm in the *actor* and final-layer kernel scale 1e-2, and
 its max-target backup during AntMaze fine-tuning (sac.py has neither); docs/learners.md lists them.
