@@ -15,7 +15,7 @@
 #   rlpd run suites/after-rlpd.yaml --seeds 5
 #   rlpd report results/after-rlpd
 name: after-rlpd
-description: RLPD vs Cal-QL vs WSRL vs IQL + fine-tuning on PointMaze Medium and HalfCheetah medium (CPU-sized)
+description: RLPD vs Cal-QL vs WSRL (Cal-QL or IQL pre-training) vs IQL + fine-tuning on PointMaze Medium and HalfCheetah medium (CPU-sized)
 seeds: 5
 budget: {steps: 8000, start_training: 1000, eval_every: 500, eval_episodes: 10, log_every: 250,
          checkpoint_every: 2000, pretrain_steps: 20000, pretrain_eval_every: 5000,
@@ -40,4 +40,6 @@ variants:
   rlpd: {label: RLPD}
   calql: {algo: calql, label: Cal-QL}
   wsrl: {algo: wsrl, label: WSRL}
+  # WSRL's other pre-training (wsrl_pretrain: iql): IQL on the same 10-critic ensemble, cheap on a CPU
+  wsrl-iql: {algo: wsrl, wsrl_pretrain: iql, label: "WSRL (IQL pre-training)"}
   iql: {algo: iql_finetune, label: "IQL + fine-tuning"}
