@@ -49,12 +49,11 @@ def units(suite_path: str, tasks: list[str] | None) -> list[dict]:
         common = {"task": spec.task.name, "variant": spec.variant, "obs": obs, "act": act}
         if cfg.pretrains and budget.pretrain_steps:
             pre = agents.pretraining_config(cfg)
-            out.append({**common, "phase": "pre-training", "learner": pre.algo, "config": pre, "pretraining": True,
+            out.append({**common, "phase": "pre-training", "learner": pre.algo, "config": pre,
                         "calls": budget.pretrain_steps})
         warmup, _ = online_warmup(spec)
         calls = budget.steps if cfg.offline_only else max(budget.steps - warmup, 0)
-        out.append({**common, "phase": "online", "learner": cfg.algo, "config": cfg, "pretraining": False,
-                    "calls": calls})
+        out.append({**common, "phase": "online", "learner": cfg.algo, "config": cfg, "calls": calls})
     return out
 
 
