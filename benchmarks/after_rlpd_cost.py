@@ -20,15 +20,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
+from benchmarks.update_timing import time_updates  # noqa: E402
 from rlpd_cli import agents  # noqa: E402
 from rlpd_cli.plan import plan_suite  # noqa: E402
 from rlpd_cli.specs import load_suite  # noqa: E402
@@ -74,36 +73,20 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser.parse_args(argv)
 
     todo = units(args.suite, args.tasks.split(",") if args.tasks else None)
-    state = []
-    for u in todo:
-        config = u["config"]
-        agent = agents.create_agent(config, u["obs"], u["act"], seed=0)  # the phase's own learner
-        batch = batch_for(config, u["obs"], u["act"])
-        start = time.perf_counter()
-        agent, metrics = agents.update(agent, batch)
-        float(next(iter(metrics.values())))
-        u["first_call_s"] = time.perf_counter() - start
-        state.append([agent, batch, []])
-    load_before = os.getloadavg()[0]
-    for _ in range(args.rounds):
-        for entry in state:
-            agent, batch, times = entry
-            start = time.perf_counter()
-            for _ in range(args.calls):
-                agent, metrics = agents.update(agent, batch)
-            float(next(iter(metrics.values())))
-            times.append((time.perf_counter() - start) / args.calls)
-            entry[0] = agent
+    learners = [agents.create_agent(u["config"], u["obs"], u["act"], seed=0) for u in todo]  # each phase's own
+    batches = [batch_for(u["config"], u["obs"], u["act"]) for u in todo]
+    timing = time_updates(learners, batches, rounds=args.rounds, calls=args.calls)
+    load_before = timing.load_before
     rows = []
-    for u, (_, _, times) in zip(todo, state, strict=True):
-        s = statistics.median(times)
+    for u, s, first, recompiles in zip(todo, timing.s_per_call, timing.first_call_s, timing.recompiles, strict=True):
         c = u["config"]
         rows.append({"task": u["task"], "variant": u["variant"], "phase": u["phase"], "learner": u["learner"],
                      "critics": c.ensemble_size, "layer_norm": c.critic_layer_norm,
                      "critic_layers": c.critic_num_layers or c.num_layers, "hidden": c.hidden_dim,
                      "batch": c.batch_size, "utd": c.utd, "s_per_call": s, "calls": u["calls"],
-                     "hours": s * u["calls"] / 3600, "first_call_s": u["first_call_s"]})
-    result = {"suite": args.suite, "load_before": load_before, "load_after": os.getloadavg()[0],
+                     "hours": s * u["calls"] / 3600, "first_call_s": first,
+                     "recompiles": recompiles})
+    result = {"suite": args.suite, "load_before": load_before, "load_after": timing.load_after,
               "cpus": os.cpu_count(), "rows": rows}
     print(f"{args.suite}: learner time per run (seed 0), load {load_before:.1f} -> {result['load_after']:.1f} "
           f"on {os.cpu_count()} CPUs")

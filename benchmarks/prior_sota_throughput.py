@@ -14,14 +14,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import statistics
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks.update_timing import time_updates  # noqa: E402
 from rlpd_cli import agents  # noqa: E402
 from rlpd_cli.agents.config import resolve_agent  # noqa: E402
 from tests.agent_util import make_batch  # noqa: E402
@@ -44,36 +42,21 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     args = parser.parse_args(argv)
 
-    learners, batches, times, compiles = {}, {}, {}, {}
+    names, learners, batches = [], [], []
     for name, config in configs(args.hidden_dim, args.utd).items():
-        agent = agents.create_agent(config, OBS, ACT, seed=0)
-        batches[name] = make_batch(config, OBS, ACT)
-        start = time.perf_counter()
-        agent, metrics = agents.update(agent, batches[name])
-        float(next(iter(metrics.values())))
-        compiles[name] = {"first_call_s": time.perf_counter() - start,
-                          "cache_after_first": agents.family(config).update._cache_size()}
-        learners[name], times[name] = agent, []
-    load_before = os.getloadavg()[0]
-    for _ in range(args.rounds):
-        for name in learners:
-            agent = learners[name]
-            start = time.perf_counter()
-            for _ in range(args.calls):
-                agent, metrics = agents.update(agent, batches[name])
-            float(next(iter(metrics.values())))  # block on the last call
-            times[name].append((time.perf_counter() - start) / args.calls)
-            learners[name] = agent
+        names.append(name)
+        learners.append(agents.create_agent(config, OBS, ACT, seed=0))
+        batches.append(make_batch(config, OBS, ACT))
+    timing = time_updates(learners, batches, rounds=args.rounds, calls=args.calls)
+    load_before = timing.load_before
     result = {"hidden_dim": args.hidden_dim, "rlpd_utd": args.utd, "load_before": load_before,
-              "load_after": os.getloadavg()[0], "learners": {}}
-    rlpd_s = statistics.median(times["rlpd"])
-    for name, ts in times.items():
-        config = learners[name].config
-        med = statistics.median(ts)
-        recompiles = agents.family(config).update._cache_size() - compiles[name]["cache_after_first"]
-        result["learners"][name] = {"s_per_call": med, "grad_steps_per_s": config.utd / med,
-                                    "ratio_to_rlpd": med / rlpd_s, "recompiles": recompiles,
-                                    "first_call_s": compiles[name]["first_call_s"]}
+              "load_after": timing.load_after, "learners": {}}
+    rlpd_s = timing.s_per_call[names.index("rlpd")]
+    for i, name in enumerate(names):
+        med = timing.s_per_call[i]
+        result["learners"][name] = {"s_per_call": med, "grad_steps_per_s": timing.agents[i].config.utd / med,
+                                    "ratio_to_rlpd": med / rlpd_s, "recompiles": timing.recompiles[i],
+                                    "first_call_s": timing.first_call_s[i]}
     print(f"hidden {args.hidden_dim}, RLPD UTD {args.utd}, batch 256; load {load_before:.1f} -> "
           f"{result['load_after']:.1f}")
     print(f"{'learner':<14}{'s / update call':>16}{'grad steps/s':>14}{'vs RLPD':>9}{'recompiles':>12}")

@@ -303,5 +303,6 @@ def test_the_cost_benchmark_times_every_phase_at_the_suites_own_settings(tmp_pat
     assert rows[("wsrl", "online")]["utd"] == 4 and rows[("calql", "online")]["critics"] == 2
     for r in rows.values():
         assert r["s_per_call"] > 0 and r["hours"] == pytest.approx(r["s_per_call"] * r["calls"] / 3600)
+        assert r["recompiles"] == 0  # the timed calls reuse the compiled update
     assert result["hours_per_run"]["pointmaze-umaze/wsrl"] == pytest.approx(
         rows[("wsrl", "pre-training")]["hours"] + rows[("wsrl", "online")]["hours"])
