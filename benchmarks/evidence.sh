@@ -74,7 +74,7 @@ rlpd run suites/pixels.yaml --variants rlpd,online --seeds 1 --set agent.utd=1 -
 python benchmarks/pixel_q_bound.py "$OUT/pixels" "$OUT/pixels-utd1"
 
 # 8. RLPD against Cal-QL, WSRL (Cal-QL or IQL pre-training) and IQL + fine-tuning (issue 28): PointMaze Medium,
-# 25 runs, ~2 h on 2 cores (WSRL's Cal-QL pre-training is most of it); HalfCheetah medium ~2.5 h more.
+# 25 runs, ~2 h on 2 cores (WSRL's Cal-QL pre-training is most of it); HalfCheetah medium ~2.9 h more (WSRL 48 min a run).
 rlpd run suites/after-rlpd.yaml --seeds 5 --out "$OUT/after-rlpd"
 python benchmarks/settings_study.py "$OUT/after-rlpd/after-rlpd" --budget 8000
 python benchmarks/after_rlpd_cost.py suites/after-rlpd.yaml
