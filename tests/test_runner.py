@@ -255,8 +255,10 @@ def test_a_signal_during_the_launchers_clean_up_still_leaves_every_run_resumable
     class SignalledOnWait:  # a worker that ignores SIGINT; the first wait() is interrupted by another signal
         def __init__(self):
             self.proc = subprocess.Popen([sys.executable, "-c", "import signal, time; "
-                                          "signal.signal(signal.SIGINT, signal.SIG_IGN); time.sleep(60)"],
-                                         start_new_session=True)
+                                          "signal.signal(signal.SIGINT, signal.SIG_IGN); print('ready', flush=True); "
+                                          "time.sleep(60)"],
+                                         start_new_session=True, stdout=subprocess.PIPE, text=True)
+            assert self.proc.stdout.readline().strip() == "ready"  # its SIG_IGN is installed, however loaded the box
             self.pid, self.waits = self.proc.pid, 0
 
         def poll(self):
@@ -275,7 +277,6 @@ def test_a_signal_during_the_launchers_clean_up_still_leaves_every_run_resumable
         proc = SignalledOnWait()
         rd.update_status(state="running", pid=proc.pid)
         runs.append(local._Active(SimpleNamespace(run_dir=rd), proc, i))
-    time.sleep(0.5)  # both have installed their SIG_IGN
     view = SimpleNamespace(refresh=lambda: None)
     old_grace = local.GRACE_S
     local.GRACE_S = 0.5
@@ -284,7 +285,9 @@ def test_a_signal_during_the_launchers_clean_up_still_leaves_every_run_resumable
     finally:
         local.GRACE_S = old_grace
     for item in runs:
-        assert item.proc.poll() is not None and item.proc.waits == 2  # killed, and waited for after the signal
+        # killed, and its clean-up went on after the signal: a second wait(), or (on a loaded box) the SIGKILL had
+        # already landed when the retry polled
+        assert item.proc.poll() is not None and item.proc.waits >= 1
         assert item.run.run_dir.read_status()["state"] == "interrupted"
 
 
