@@ -49,7 +49,7 @@ rlpd run suites/locomotion-cpu.yaml --out "$OUT/locomotion"          # 25 runs, 
 rlpd run suites/locomotion-cpu.yaml --set "tasks=[halfcheetah-medium-gen]" --variants rlpd,iql,sacfd,bc --seeds 5 \
   --out "$OUT/medium"                                                # 6c on medium data: 20 runs, 35 core-minutes
 rlpd run suites/narrow-cpu.yaml --variants rlpd,rlpd-no-ln --tasks halfcheetah-expert-narrow-gen --seeds 10 \
-  --out "$OUT/narrow"                                                # 20 runs, 87 core-minutes
+  --out "$OUT/narrow"                                                # 20 runs, 74 core-minutes (EPYC)
 rlpd run suites/narrow-cpu.yaml --variants rlpd,rlpd-no-ln --tasks hopper-expert-narrow-gen --out "$OUT/narrow"
 # The workflow ablations and UTD 20, one level each against the suite's RLPD (5 seeds; same root as the suite,
 # so that one report holds them all; --levels picks only the level that differs from the base agent).

@@ -7,7 +7,9 @@
 # sampling, the locomotion preset of Table 2: CDQ, entropy backup, 2 layers) but CPU-sized: 2 x 64 and
 # UTD 10. Cost, measured (docs/results.md 6f): see docs/suites.md.
 # Scores are normalized by the generated random / expert returns (0 = uniform random, 100 = our SAC expert).
-# The workflow ablations (paper Fig. 6) and the UTD sweep run on the same suite:
+# The workflow ablations (paper Fig. 6) and the UTD sweep run on the same suite. On this data (version 1) CDQ off
+# is the one switch that pays: IQM 72.5 against 38.8 (docs/results.md 6e); the suite keeps Table 2's preset.
+# Add `--set agent.num_min_qs=1` for the better agent.
 #   rlpd ablate --suite suites/locomotion-cpu.yaml --factor cdq --factor entropy
 #   rlpd ablate --suite suites/locomotion-cpu.yaml --factor depth
 #   rlpd ablate --suite suites/locomotion-cpu.yaml --factor utd --levels 1,5,10,20
