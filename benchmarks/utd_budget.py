@@ -14,13 +14,16 @@ Reads the runs that these commands write (HalfCheetah medium-replay, 5 seeds):
 UTD 1 and 5 run longer (40k / 20k env steps) so that they can spend the wall time UTD 10 and 20 take for 10k; a
 run's curve up to 10k is the 10k run's (same seed, same program). Cost per 10k env steps: each UTD's own runs,
 evaluation included; for UTD 10, the runs with RLPD's network and UTD 10 whose timing the machine's load did not
-distort (the `cdq=off` and `entropy=off` levels: the same network cost as `rlpd`). Run everything under the same
-load (one job per core) and compare only within one machine.
+distort (the `cdq=off` and `entropy=off` levels: the same network cost as `rlpd`). A UTD's cost is the fastest of
+its runs that ran in one piece (a resumed run's clock includes the load of its first piece; a loaded machine only
+slows a run down, so the fastest one-piece run is the closest to "one job per core"); every run's cost is printed.
+Run everything under the same load (one job per core) and compare only within one machine.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import numpy as np
@@ -33,8 +36,35 @@ SUITE = "locomotion-cpu"
 
 
 def curves(root: Path, variant: str) -> list[pd.DataFrame]:
-    """The variant's runs anywhere under root: the suite's own folder, or OUT/ablations/<factor>/ (issue 27)."""
-    return [pd.read_csv(f) for f in sorted(root.rglob(f"{SUITE}/{TASK}/{variant}/seed_*/eval.csv"))]
+    """The variant's runs anywhere under root: the suite's own folder, or OUT/ablations/<factor>/ (issue 27).
+
+    Each curve carries `attrs["one_piece"]`: whether the run finished without being resumed (its status.json's
+    clock since the last start equals its total wall time)."""
+    out, unfinished = [], 0
+    for f in sorted(root.rglob(f"{SUITE}/{TASK}/{variant}/seed_*/eval.csv")):
+        if json.loads((f.parent / "status.json").read_text()).get("state") != "done":
+            unfinished += 1
+            continue
+        d = pd.read_csv(f)
+        d.attrs["one_piece"] = one_piece(f.parent / "status.json")
+        out.append(d)
+    if unfinished:
+        print(f"({variant}: {unfinished} run(s) under {root} not finished, left out)")
+    return out
+
+
+def one_piece(status_file: Path) -> bool:
+    s = json.loads(status_file.read_text()) if status_file.exists() else {}
+    if s.get("state") != "done" or not {"started_at", "finished_at", "wall_time_s"} <= s.keys():
+        return False
+    return abs(s["finished_at"] - s["started_at"] - s["wall_time_s"]) <= max(1.0, 0.01 * s["wall_time_s"])
+
+
+def cost_per_10k(runs: list[pd.DataFrame]) -> tuple[float, list[float]]:
+    """(the UTD's cost: the fastest one-piece run, or the fastest run if none ran in one piece; every run's cost)."""
+    each = [d.wall_time_s.iloc[-1] / d.step.iloc[-1] * 1e4 for d in runs]
+    whole = [c for c, d in zip(each, runs, strict=True) if d.attrs.get("one_piece")]
+    return min(whole or each), each
 
 
 def score_at(runs: list[pd.DataFrame], step: int) -> np.ndarray:
@@ -53,7 +83,8 @@ def main() -> None:
             20: curves(args.locomotion, "utd=20")}
     timing10 = [d for v in ("cdq=off", "entropy=off") for d in curves(args.locomotion, v)]
     timing = {**runs, 10: timing10}  # UTD 10's cost from the runs with its network under one job per core
-    cost = {u: np.mean([d.wall_time_s.iloc[-1] / d.step.iloc[-1] * 1e4 for d in timing[u]]) for u in runs}
+    costs = {u: cost_per_10k(timing[u]) for u in runs}
+    cost = {u: c for u, (c, _) in costs.items()}
     cap = {u: min(d.step.iloc[-1] for d in rs) for u, rs in runs.items()}
 
     print("## Equal env steps (10k): final normalized score, IQM [95 % CI] over seeds")
@@ -70,8 +101,13 @@ def main() -> None:
         print(f"(UTD {u} at its {cap[u] // 1000}k env steps: {', '.join(f'{x:.1f}' for x in fin)}; "
               f"IQM {ci.point:.1f} [{ci.lo:.1f}, {ci.hi:.1f}])")
 
+    print("\n## Cost per 10k env steps of each run (s; * resumed, not used for the cost)")
+    for u, rs in timing.items():
+        each = costs[u][1]
+        print(f"UTD {u}: " + ", ".join(f"{c:.0f}{'' if d.attrs.get('one_piece') else '*'}" for c, d in zip(each, rs, strict=True)))
+
     print("\n## Equal wall time: mean score at the env step each UTD reaches within the budget")
-    budgets = args.budgets or [cost[1], 150.0, cost[5], 300.0, cost[10], 400.0, cost[20]]
+    budgets = sorted(args.budgets or [cost[1], 150.0, cost[5], 300.0, cost[10], 400.0, cost[20]])
     print("| wall-time budget | " + " | ".join(f"UTD {u}" for u in runs) + " |")
     print("|---|" + "---|" * len(runs))
     for w in budgets:

@@ -168,3 +168,27 @@ def test_seed_curves_tables_every_seed_and_the_reports_iqm(tmp_path, capsys):
     with pytest.raises(SystemExit, match="several tasks"):
         seed_curves.load([tmp_path], None, "score")
     assert len(seed_curves.load([tmp_path], "walker", "score")) == 1
+
+
+def test_utd_budget_costs_a_utd_by_its_fastest_run_made_in_one_piece(tmp_path):
+    """benchmarks/utd_budget.py (docs/results.md 6e): a resumed run's clock includes its first piece's load, so
+    it is printed but not used; a UTD's cost is its fastest one-piece run (a loaded machine only slows runs)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import pandas as pd
+    import utd_budget
+
+    from rlpd_cli.report.synthetic import write_run
+
+    for seed, (wall, since_start) in enumerate([(500.0, 500.0), (200.0, 100.0), (450.0, 450.0)]):
+        run = write_run(tmp_path, utd_budget.SUITE, utd_budget.TASK, "utd=20", seed, [0, 10_000], [0.0, 50.0])
+        evals = pd.read_csv(run.path / "eval.csv").assign(wall_time_s=[1.0, wall])
+        evals.to_csv(run.path / "eval.csv", index=False)
+        status = json.loads((run.path / "status.json").read_text())
+        status.update(started_at=1e9, finished_at=1e9 + since_start, wall_time_s=wall)
+        (run.path / "status.json").write_text(json.dumps(status))
+    runs = utd_budget.curves(tmp_path, "utd=20")
+    assert [d.attrs["one_piece"] for d in runs] == [True, False, True]
+    assert utd_budget.cost_per_10k(runs) == (450.0, [500.0, 200.0, 450.0])
+    assert utd_budget.cost_per_10k(runs[1:2]) == (200.0, [200.0])  # nothing in one piece: the fastest of all
+    write_run(tmp_path, utd_budget.SUITE, utd_budget.TASK, "utd=20", 3, [0, 5_000], [0.0, 9.0], state="running")
+    assert len(utd_budget.curves(tmp_path, "utd=20")) == 3  # a run not finished is left out
