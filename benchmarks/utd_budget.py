@@ -42,20 +42,21 @@ def curves(root: Path, variant: str) -> list[pd.DataFrame]:
     clock since the last start equals its total wall time)."""
     out, unfinished = [], 0
     for f in sorted(root.rglob(f"{SUITE}/{TASK}/{variant}/seed_*/eval.csv")):
-        if json.loads((f.parent / "status.json").read_text()).get("state") != "done":
+        status = json.loads((f.parent / "status.json").read_text())
+        if status.get("state") != "done":
             unfinished += 1
             continue
         d = pd.read_csv(f)
-        d.attrs["one_piece"] = one_piece(f.parent / "status.json")
+        d.attrs["one_piece"] = one_piece(status)
         out.append(d)
     if unfinished:
         print(f"({variant}: {unfinished} run(s) under {root} not finished, left out)")
     return out
 
 
-def one_piece(status_file: Path) -> bool:
-    s = json.loads(status_file.read_text()) if status_file.exists() else {}
-    if s.get("state") != "done" or not {"started_at", "finished_at", "wall_time_s"} <= s.keys():
+def one_piece(s: dict) -> bool:
+    """A finished run's status.json: the clock since its last start is its whole wall time (it was not resumed)."""
+    if not {"started_at", "finished_at", "wall_time_s"} <= s.keys():
         return False
     return abs(s["finished_at"] - s["started_at"] - s["wall_time_s"]) <= max(1.0, 0.01 * s["wall_time_s"])
 
