@@ -23,13 +23,13 @@ Run everything under the same load (one job per core) and compare only within on
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from rlpd_cli.report.stats import bootstrap_ci
+from rlpd_cli.results import RunDir
 
 TASK = "halfcheetah-medium-replay-gen"
 SUITE = "locomotion-cpu"
@@ -42,7 +42,7 @@ def curves(root: Path, variant: str) -> list[pd.DataFrame]:
     clock since the last start equals its total wall time)."""
     out, unfinished = [], 0
     for f in sorted(root.rglob(f"{SUITE}/{TASK}/{variant}/seed_*/eval.csv")):
-        status = json.loads((f.parent / "status.json").read_text())
+        status = RunDir(f.parent).read_status()
         if status.get("state") != "done":
             unfinished += 1
             continue
