@@ -7,9 +7,8 @@
 # Score = success rate over 10 evaluation episodes from the task's start (OGBench's definition).
 # The agent is the quickstart's (CPU-sized, RLPD-shaped: 10 LayerNorm critics, 2 x 64, UTD 10, symmetric
 # sampling, the sparse-reward switches Z = 1 and no entropy backup).
-# Cost (estimate, docs/ogbench.md "CPU scale"): 15 runs of 20k steps. The quickstart's agent costs about 0.03 s
-# per env step on one core with nothing else running (docs/platform.md), so about 12 min per run with its 10
-# evaluations, about 1.5 h for the suite at 2 workers; at load 14 on 2 cores it ran at 0.1 s per step.
+# Cost, measured (docs/results/ogbench.md): 26.7 min for the 15 runs with --workers 2 on a 2-core AMD EPYC (a
+# third run beside them), the data made on first use included; per run RLPD 273 s, online 274 s, SACfD 59 s.
 # Against the published numbers: FQL and Q-chunking run RLPD for 1M online steps at 4 x 512 on a GPU; 20k steps
 # at 2 x 64 on a CPU say whether RLPD uses OGBench's data at all, not where it ends (docs/ogbench.md).
 name: ogbench-cpu
@@ -21,7 +20,7 @@ agent:
   num_layers: 2
   ensemble_size: 10
   num_min_qs: 1           # the paper's switches for sparse-reward goal tasks (Table 2): no clipped double Q
-  backup_entropy: false   # ... and no entropy in the backup (the quickstart's, docs/results.md 1c)
+  backup_entropy: false   # ... and no entropy in the backup (the quickstart's, docs/results/settings.md)
   utd: 10
   init_temperature: 0.1   # alpha from 1.0 decays too slowly for a 20k-step budget (docs/platform.md)
   batch_size: 96
