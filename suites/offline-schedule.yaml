@@ -5,9 +5,9 @@
 # random steps, samples 46 % offline rows), so late batches hold mostly the agent's own, better data; `rlpd`
 # keeps every batch at 50/50. Each batch holds exactly round(share * 256) offline rows (docs/learners.md);
 # train.csv logs the share of the scheduled runs (`offline_ratio` column).
-# Cost, estimated from the RLPD rows of docs/results.md 6f (one run ≈ 430 s on the Xeon, ≈ 525 s on the loaded
-# AMD EPYC; a schedule changes which rows a batch holds, not its size): 10 runs ≈ 72-88 core-minutes, ≈ 36-44
-# min on 2 cores with --workers 2 (+ about a minute to generate the dataset once).
+# Cost, measured (docs/results/offline-schedule.md): 246-251 s per run on a 2-core AMD EPYC, 2 workers (a third
+# run beside them part of the time): 10 runs ≈ 42 core-minutes, ≈ 21 min with --workers 2 (+ a minute to generate the
+# dataset once); `--seeds 10` doubles it.
 # The `rlpd` variant is locomotion-cpu's `rlpd` run (same config, same run ids): under one results root those
 # finished runs are reused, not trained again. The same comparison as an ablation (same run ids again):
 #   rlpd ablate --suite suites/offline-schedule.yaml --factor sampling --levels 0.5,anneal
