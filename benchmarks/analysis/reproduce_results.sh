@@ -2,7 +2,8 @@
 # Reproduces the results pages (docs/results/) with the project's own commands, run from the repository root:
 # ~5 h on 2 CPU cores for the PointMaze pages (10 x 3 quickstart seeds, the batch-256 baseline, 4 x 5 hypothesis
 # seeds at 8k steps, 3 x 5 prior-SoTA seeds); locomotion ~7.5 core-hours, ~3.7 h on 2 cores, plus ~4 core-hours for
-# the Hopper SAC comparison (parity.md); pixels ~11 core-hours, ~5.5 h on 2 cores; after RLPD ~4.9 h.
+# the Hopper SAC comparison (parity.md); pixels ~11 core-hours, ~5.5 h on 2 cores; after RLPD ~4.9 h; OGBench and
+# the offline schedule ~1.2 h.
 # Each experiment gets its own results root so that each report holds exactly one comparison.
 set -euo pipefail
 OUT=${OUT:-results/evidence}
@@ -80,6 +81,16 @@ rlpd run suites/after-rlpd.yaml --seeds 5 --out "$OUT/after-rlpd"
 python -m benchmarks.analysis.solve_dip_table "$OUT/after-rlpd/after-rlpd" --budget 8000
 python -m benchmarks.speed.learner_cost_per_phase suites/after-rlpd.yaml
 
-for d in main main-b256 collapse layernorm sampling prior-sota hopper locomotion medium narrow utd-wall pixels after-rlpd; do
+# ogbench.md: RLPD vs the same agent without data vs SACfD on OGBench pointmaze-medium-navigate task 1 (data made
+# by OGBench's oracle on first use), 5 seeds: 15 runs, ~27 min on 2 cores.
+rlpd run suites/ogbench-cpu.yaml --workers 2 --out "$OUT/ogbench"
+python -m benchmarks.analysis.seed_dips "$OUT/ogbench"
+# offline-schedule.md: the offline share annealed 0.5 -> 0.1 against RLPD's 0.5, HalfCheetah medium-replay, 10 seeds:
+# 20 runs, ~42 min on 2 cores.
+rlpd run suites/offline-schedule.yaml --seeds 10 --workers 2 --out "$OUT/offline-schedule"
+python -m benchmarks.analysis.seed_curves "$OUT/offline-schedule" --steps 5000,10000
+
+for d in main main-b256 collapse layernorm sampling prior-sota hopper locomotion medium narrow utd-wall pixels after-rlpd \
+  ogbench offline-schedule; do
   rlpd report "$OUT/$d" --out "$OUT/$d/report"
 done
