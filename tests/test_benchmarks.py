@@ -185,3 +185,25 @@ def test_utd_wall_time_costs_a_utd_by_its_fastest_run_made_in_one_piece(tmp_path
     assert utd_budget.cost_per_10k(runs[1:2]) == (200.0, [200.0])  # nothing in one piece: the fastest of all
     write_run(tmp_path, utd_budget.SUITE, utd_budget.TASK, "utd=20", 3, [0, 5_000], [0.0, 9.0], state="running")
     assert len(utd_budget.curves(tmp_path, "utd=20")) == 3  # a run not finished is left out
+
+
+def test_pytest_time_reads_durations_and_the_outcome_line_as_pytest_prints_them():
+    from benchmarks.speed.pytest_time import parse_pytest
+
+    output = "\n".join([
+        "........s.F",
+        "============================== slowest durations ===============================",
+        "12.50s call     tests/test_a.py::test_one[x]",
+        "2.00s setup    tests/test_a.py::test_one[x]",
+        "0.25s teardown tests/test_a.py::test_one[x]",
+        "3.00s call     tests/test_b.py::test_two",
+        "(5 durations < 0.005s hidden.  Use -vv to show these durations.)",
+        "1 failed, 9 passed, 1 skipped, 2 deselected in 20.53s (0:00:20)",
+    ])
+    parsed = parse_pytest(output)
+    assert parsed["tests"]["tests/test_a.py::test_one[x]"] == {"call": 12.5, "setup": 2.0, "teardown": 0.25}
+    assert parsed["files"] == {"tests/test_a.py": 14.75, "tests/test_b.py": 3.0}
+    assert parsed["outcome"]["pytest_s"] == 20.53
+    assert parsed["counts"] == {"failed": 1, "passed": 9, "skipped": 1, "deselected": 2}
+    # the decorated form pytest prints without -q
+    assert parse_pytest("===== 610 passed, 1 skipped in 1028.12s (0:17:08) =====")["outcome"]["pytest_s"] == 1028.12
