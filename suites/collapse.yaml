@@ -8,7 +8,7 @@
 # Per-seed dips: python -m benchmarks.analysis.seed_dips results/collapse
 # What the policy does at every evaluation: python -m benchmarks.analysis.dip_probe suites/collapse.yaml --seed 1
 name: collapse
-description: quickstart agent, 8k steps, one hypothesis per variant (issue 10)
+description: quickstart agent, 8k steps, one hypothesis per variant
 seeds: 5
 budget: {steps: 8000, start_training: 1000, eval_every: 500, eval_episodes: 10, log_every: 250, checkpoint_every: 100000}
 agent:

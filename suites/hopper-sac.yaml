@@ -8,7 +8,7 @@
 #   rlpd run suites/hopper-sac.yaml --variants sac           # the default (official) init only
 # Results and cost, measured on 2 cores: docs/results/parity.md, "Hopper".
 name: hopper-sac
-description: Online SAC on Hopper-v5 with the official init against the old he_normal init (issue 24)
+description: Online SAC on Hopper-v5 with the official init against the old he_normal init
 seeds: 5
 budget: {steps: 100000, start_training: 10000, eval_every: 5000, eval_episodes: 10, log_every: 1000,
          checkpoint_every: 25000}

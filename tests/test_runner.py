@@ -192,6 +192,9 @@ def ctrl_c_after_step(suite: Path, out: Path, step: int = 250, sig: signal.Signa
     """`rlpd run SUITE --out OUT` as a terminal would run it, Ctrl-C (SIGINT, or `sig`) once a run has passed
     `step`. Asserts the launcher exits 130; returns the command (to run it again) and the launcher's output."""
     cmd = [sys.executable, "-m", "rlpd_cli", "run", str(suite), "--out", str(out)]
+    # A terminal's foreground command takes Ctrl-C; one started in the background by a shell script (pytest too,
+    # under `nohup ... &`) inherits SIGINT ignored and would never see the signal this sends.
+    popen.setdefault("preexec_fn", lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     launcher = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen)
     running = _wait_for(lambda: next((s for s in statuses(out).values() if s.get("step", 0) > step), None))
     # The worker is frozen from here until the launcher's stop request is pending on it, so the run cannot
