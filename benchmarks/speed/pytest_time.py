@@ -42,18 +42,15 @@ OUTCOME = re.compile(r"^=*\s*(?P<line>\d+ (?:passed|failed|skipped|errors?|desel
 def parse_pytest(output: str) -> dict:
     """pytest's `--durations` rows and outcome line, as tests (seconds per phase), files and the total."""
     tests: dict[str, dict[str, float]] = defaultdict(dict)
+    outcome = None
     for line in output.splitlines():
-        match = DURATION.match(line)
-        if match:
+        if match := DURATION.match(line):
             tests[match["test"]][match["phase"]] = float(match["s"])
+        elif match := OUTCOME.search(line):
+            outcome = {"line": match["line"].strip(), "pytest_s": float(match["s"])}
     files: dict[str, float] = defaultdict(float)
     for test, phases in tests.items():
         files[test.split("::", 1)[0]] += sum(phases.values())
-    outcome = None
-    for line in output.splitlines():
-        match = OUTCOME.search(line)
-        if match:
-            outcome = {"line": match["line"].strip(), "pytest_s": float(match["s"])}
     counts = {}
     if outcome:
         for number, word in re.findall(r"(\d+) (passed|failed|skipped|errors?|xfailed|xpassed|deselected)",
@@ -116,7 +113,8 @@ def main(argv: list[str] | None = None) -> int:
     commit = clone(args.checkout, clone_dir)
     record: dict = {"cpu": cpu_name(), "cores": os.cpu_count(), "commit": commit, "pytest_args": args.pytest_args}
     print(f"test suite of {commit} on {record['cpu']} ({record['cores']} cores), in {clone_dir}")
-    for label in ("cold", "warm") if args.warm else ("cold",):
+    labels = ("cold", "warm") if args.warm else ("cold",)
+    for label in labels:
         wall, rc, output = run_pytest(clone_dir, work, args.pytest_args)
         (work / f"pytest-{label}.log").write_text(output)
         record[label] = summary(label, wall, rc, parse_pytest(output), args.top)
@@ -124,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps(record))
     if args.keep is None:
         shutil.rmtree(clone_dir, ignore_errors=True)
-    return max(record[label]["exit_code"] for label in ("cold", "warm") if label in record)
+    return max(record[label]["exit_code"] for label in labels)
 
 
 if __name__ == "__main__":
