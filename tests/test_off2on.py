@@ -121,6 +121,44 @@ def test_the_actor_takes_the_mean_over_agents_of_each_twin_minimum():
     assert float(info["target_q_mean"]) == pytest.approx(float(np.mean(ys)), rel=1e-5)
 
 
+def test_each_member_pretrains_as_its_own_cql_agent_on_its_own_rows():
+    """The N members are independent CQL agents: the stacked step gives member i exactly what one CQL critic
+    step and one CQL actor step give it alone on its rows and its key (how the members are iterated, a
+    sequential map for cache locality, must not mix them)."""
+    cfg = tiny(num_agents=3)
+    agent = agents.create_agent(cfg, 4, 2, 5, pretraining=True)
+    rng = np.random.default_rng(1)
+    b = {"observations": rng.normal(size=(3, 8, 4)), "actions": rng.uniform(-1, 1, (3, 8, 2)),
+         "rewards": rng.normal(size=(3, 8)), "masks": np.ones((3, 8)), "next_observations": rng.normal(size=(3, 8, 4))}
+    b = {k: jnp.asarray(v, jnp.float32) for k, v in b.items()}
+    b["mc_returns"] = jnp.full((3, 8), -jnp.inf)
+    members = {k: getattr(agent, k) for k in off2on._MEMBER_FIELDS}
+    key, step = jax.random.PRNGKey(7), jnp.asarray(0)  # step 0 < cql_bc_steps: the actor's BC loss
+    stacked, _ = jax.jit(off2on.pretrain_step, static_argnums=(0, 1))(cfg, 2, members, b, key, step)
+    mcfg = off2on.member_config(cfg)
+    nets = calql.networks(mcfg, 2)
+
+    @jax.jit
+    def alone(m, row, k):
+        k_critic, k_actor = jax.random.split(k)
+        alpha = jnp.exp(m["temperature"].params["log_temperature"])
+        critic, target, _, _ = calql.critic_step(nets, mcfg, m["critic"], m["target_critic"], m["cql_multiplier"],
+                                                 m["actor"].params, alpha, row, k_critic)
+        actor, temperature, _ = off2on.cql_actor_step(nets, mcfg, m["actor"], m["temperature"], m["critic"].params,
+                                                      row, k_actor, jnp.asarray(True))
+        return {"critic": critic.params, "target_critic": target.params, "actor": actor.params,
+                "temperature": temperature.params}
+
+    for i, k in enumerate(jax.random.split(key, 3)):
+        one = alone(jax.tree.map(lambda x, i=i: x[i], members), {name: v[i] for name, v in b.items()}, k)
+        for name, params in one.items():
+            ours = jax.tree.map(lambda x, i=i: x[i], stacked[name].params)
+            for a, b_ in zip(jax.tree.leaves(ours), jax.tree.leaves(params), strict=True):
+                np.testing.assert_allclose(np.asarray(a), np.asarray(b_), rtol=1e-5, atol=1e-6, err_msg=name)
+        assert not np.allclose(np.asarray(jax.tree.leaves(stacked["critic"].params)[0][i]),
+                               np.asarray(jax.tree.leaves(members["critic"].params)[0][i]))  # it did step
+
+
 def offline_data(n: int, obs_dim: int = 3) -> OfflineData:
     obs = np.arange((n + 1) * obs_dim, dtype=np.float32).reshape(n + 1, obs_dim)
     return OfflineData(obs, np.zeros((n, 1), np.float32), np.zeros(n, np.float32), np.zeros(n, bool),

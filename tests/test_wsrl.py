@@ -283,15 +283,22 @@ def test_the_cost_benchmark_times_every_phase_at_the_suites_own_settings(tmp_pat
     suite.write_text("name: s\nbudget: {steps: 100, start_training: 30, pretrain_steps: 10, warmup_steps: 40}\n"
                      "agent: {hidden_dim: 8, batch_size: 4, utd: 2, cql_n_actions: 2}\n"
                      "tasks: [pointmaze-umaze]\nvariants:\n  rlpd: {}\n  calql: {algo: calql}\n"
-                     "  wsrl: {algo: wsrl}\n  iql: {algo: iql_finetune}\n")
+                     "  wsrl: {algo: wsrl}\n  iql: {algo: iql_finetune}\n"
+                     "  o2o: {algo: off2on, num_agents: 2, ratio_batch_size: 4}\n")
     result = module.main([str(suite), "--calls", "1", "--rounds", "1"])
     rows = {(r["variant"], r["phase"]): r for r in result["rows"]}
     assert set(rows) == {("rlpd", "online"), ("calql", "pre-training"), ("calql", "online"),
-                         ("wsrl", "pre-training"), ("wsrl", "online"), ("iql", "pre-training"), ("iql", "online")}
+                         ("wsrl", "pre-training"), ("wsrl", "online"), ("iql", "pre-training"), ("iql", "online"),
+                         ("o2o", "pre-training"), ("o2o", "online")}
     # the calls a run makes: pre-training steps, then one per env step after the warm-up
     assert {k: r["calls"] for k, r in rows.items()} == {
         ("rlpd", "online"): 70, ("calql", "pre-training"): 10, ("calql", "online"): 100,
-        ("wsrl", "pre-training"): 10, ("wsrl", "online"): 60, ("iql", "pre-training"): 10, ("iql", "online"): 100}
+        ("wsrl", "pre-training"): 10, ("wsrl", "online"): 60, ("iql", "pre-training"): 10, ("iql", "online"): 100,
+        ("o2o", "pre-training"): 10, ("o2o", "online"): 100}
+    # Off2On's pre-training is its own agent (CQL members, not the fine-tuning ensemble) on N·B rows
+    o2o_pre, o2o_on = rows[("o2o", "pre-training")], rows[("o2o", "online")]
+    assert (o2o_pre["pretraining_agent"], o2o_pre["rows"]) == (True, 8)
+    assert (o2o_on["pretraining_agent"], o2o_on["rows"]) == (False, 4)
     pre = rows[("wsrl", "pre-training")]
     assert (pre["learner"], pre["critics"], pre["layer_norm"], pre["utd"]) == ("calql", 10, True, 1)  # its own critic
     assert rows[("wsrl", "online")]["utd"] == 4 and rows[("calql", "online")]["critics"] == 2

@@ -33,10 +33,10 @@ from rlpd_cli.train import online_warmup
 from tests.agent_util import make_batch
 
 
-def units(suite_path: str, tasks: list[str] | None) -> list[dict]:
+def units(suite_path: str, tasks: list[str] | None, variants: list[str] | None = None) -> list[dict]:
     """One entry per (task, variant, phase): the config, the task's shapes and the calls a run makes."""
     out = []
-    for run in plan_suite(load_suite(suite_path), Path("/nonexistent"), seeds=[0], tasks=tasks):
+    for run in plan_suite(load_suite(suite_path), Path("/nonexistent"), seeds=[0], tasks=tasks, variants=variants):
         spec = run.spec
         task = get_task(spec.task)
         obs, act = task.obs_dim, task.act_dim
@@ -53,7 +53,9 @@ def units(suite_path: str, tasks: list[str] | None) -> list[dict]:
     return out
 
 
-def batch_for(config, obs: int, act: int) -> dict[str, np.ndarray]:
+def batch_for(config, obs: int, act: int, phase: str = "online") -> dict[str, np.ndarray]:
+    if phase == "pre-training":  # Off2On's N members each draw their own rows: N·B per update
+        config = config.model_copy(update={"batch_size": agents.pretraining_batch_size(config)})
     batch = make_batch(config, obs, act)
     if config.uses_mc_returns:  # Cal-QL's rows carry V_MC (finite: the bound is computed on every row)
         batch["mc_returns"] = np.zeros_like(batch["rewards"])
@@ -64,23 +66,28 @@ def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("suite")
     parser.add_argument("--tasks", default=None, help="comma-separated subset of the suite's tasks")
+    parser.add_argument("--variants", default=None, help="comma-separated subset of the suite's variants")
     parser.add_argument("--calls", type=int, default=10, help="timed calls per learner per round")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     args = parser.parse_args(argv)
 
-    todo = units(args.suite, args.tasks.split(",") if args.tasks else None)
-    learners = [agents.create_agent(u["config"], u["obs"], u["act"], seed=0) for u in todo]  # each phase's own
-    batches = [batch_for(u["config"], u["obs"], u["act"]) for u in todo]
+    todo = units(args.suite, args.tasks.split(",") if args.tasks else None,
+                 args.variants.split(",") if args.variants else None)
+    learners = [agents.create_agent(u["config"], u["obs"], u["act"], seed=0, pretraining=u["phase"] == "pre-training")
+                for u in todo]  # each phase's own
+    batches = [batch_for(u["config"], u["obs"], u["act"], u["phase"]) for u in todo]
     timing = time_updates(learners, batches, rounds=args.rounds, calls=args.calls)
     load_before = timing.load_before
     rows = []
-    for u, s, first, recompiles in zip(todo, timing.s_per_call, timing.first_call_s, timing.recompiles, strict=True):
+    for u, s, first, recompiles, batch, agent in zip(todo, timing.s_per_call, timing.first_call_s, timing.recompiles,
+                                                     batches, timing.agents, strict=True):
         c = u["config"]
         rows.append({"task": u["task"], "variant": u["variant"], "phase": u["phase"], "learner": u["learner"],
                      "critics": c.ensemble_size, "layer_norm": c.critic_layer_norm,
                      "critic_layers": c.critic_num_layers or c.num_layers, "hidden": c.hidden_dim,
-                     "batch": c.batch_size, "utd": c.utd, "s_per_call": s, "calls": u["calls"],
+                     "batch": c.batch_size, "rows": batch["rewards"].shape[1],
+                     "pretraining_agent": not getattr(agent, "finetuning", u["phase"] == "online"), "utd": c.utd, "s_per_call": s, "calls": u["calls"],
                      "hours": s * u["calls"] / 3600, "first_call_s": first,
                      "recompiles": recompiles})
     result = {"suite": args.suite, "load_before": load_before, "load_after": timing.load_after,

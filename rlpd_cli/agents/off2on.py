@@ -1,7 +1,7 @@
 """Off2On (Lee et al., CoRL 2021, "Offline-to-Online RL via Balanced Replay and Pessimistic Q-Ensemble").
 
 A pessimistic Q-ensemble of N = num_agents independently initialised CQL agents (each a tanh-Gaussian actor
-π_i, twin critics Q_i1, Q_i2 and their targets), stacked on a leading axis N and trained with `jax.vmap`:
+π_i, twin critics Q_i1, Q_i2 and their targets), stacked on a leading axis N and trained together:
 
 1. **Pre-training** (budget.pretrain_steps, the agent's `finetuning` False): each member is CQL on its own
    offline minibatch (the batch holds N·B rows): calql.py's `critic_step` with the bound off (plain CQL,
@@ -281,9 +281,22 @@ def cql_actor_step(nets: Any, config: AgentConfig, actor: TrainState, temperatur
     return actor, temperature, {"actor_loss": loss, "entropy": entropy, "temperature": alpha}
 
 
+def over_members(fn: Any, *stacked: Any) -> Any:
+    """fn applied to each member's slice of `stacked` (leading axis N), the results stacked on N.
+
+    On a CPU one member after the other (`lax.map`): a member's CQL step evaluates its twin critics on
+    (1 + 3·cql_n_actions)·B rows, whose activations fit the cache one member at a time but not N at once;
+    that is 1.4-1.7x faster than `vmap` at the CPU panel's size (docs/results/speed.md, "Off2On"). On an
+    accelerator all at once (`vmap`), where the N members' rows fill the device together. The members are
+    independent, so both give the same numbers to float rounding (tests/test_off2on.py)."""
+    if jax.default_backend() == "cpu":
+        return jax.lax.map(lambda xs: fn(*xs), stacked)
+    return jax.vmap(fn)(*stacked)
+
+
 def pretrain_step(config: AgentConfig, act_dim: int, members: dict[str, TrainState], batch: Batch,
                   key: jax.Array, step: jax.Array) -> tuple[dict[str, TrainState], dict[str, jax.Array]]:
-    """One CQL step of every member at once: batch [N, B, ...], members stacked on N (vmapped)."""
+    """One CQL step of every member: batch [N, B, ...], members stacked on N (`over_members`)."""
     mcfg = member_config(config)
     nets = calql.networks(mcfg, act_dim)
     bc = step < config.cql_bc_steps
@@ -299,7 +312,7 @@ def pretrain_step(config: AgentConfig, act_dim: int, members: dict[str, TrainSta
         return new, {**info, **a_info}
 
     keys = jax.random.split(key, config.num_agents)
-    members, infos = jax.vmap(one)(members, batch, keys)
+    members, infos = over_members(one, members, batch, keys)
     metrics = {k: infos[k].mean() for k in ("critic_loss", "td_loss", "cql_penalty", "q_mean", "target_q_mean",
                                              "actor_loss", "entropy", "temperature")}
     return members, {**metrics, "q_max": infos["q_max"].max()}
