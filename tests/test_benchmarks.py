@@ -127,17 +127,23 @@ def test_pixel_seeds_merges_run_dirs_over_the_record_and_uses_the_reports_estima
     write_run(tmp_path, "pixels", task, "rlpd", 2, [0, 1000], [4.0, 30.0], state="running")  # in progress: counts
     write_run(tmp_path, "pixels", task, "rlpd", 3, [0, 1000], [5.0, 77.0], state="diverged")  # the report drops it
     write_run(tmp_path, "pixels", "dmc-cartpole-swingup-medium-gen", "rlpd", 4, [0, 1000], [6.0, 88.0])  # other task
+    write_run(tmp_path, "pixels-baselines", task, "drqv2", 0, [0, 1000], [1.0, 15.0])  # the other suite's root
+    write_run(tmp_path, "pixels-baselines", task, "drqv2", 1, [0, 1000], [2.0, 25.0])
     scores = merge(record, run_rows([tmp_path], "here"))
     at = scores[scores["step"] == 1000]
     assert at[(at["variant"] == "online") & (at["seed"] == 1)]["score"].tolist() == [2.0]  # the run dir wins
     assert sorted(at[at["variant"] == "rlpd"]["score"]) == [10.0, 20.0, 30.0]
-    assert (scores["step"] == 0).sum() == 2 and set(scores["seed"]) == {0, 1, 2}
+    assert (scores["step"] == 0).sum() == 4 and set(scores["seed"]) == {0, 1, 2}
     assert set(scores.loc[scores["machine"] == "here", "date"]) == {dt.datetime.now(dt.UTC).date().isoformat()}
     (row,) = table(scores, reps=200)
     rlpd, online = np.array([10.0, 20.0, 30.0]), np.array([1.0, 2.0])
     assert row["rlpd"]["iqm"] == bootstrap_ci([rlpd], reps=200)
     assert row["p_rlpd_gt_online"] == poi_ci([rlpd], [online], reps=200)
     assert row["p_rlpd_gt_online"].point == 1.0
+    drqv2 = np.array([15.0, 25.0])
+    assert row["drqv2"]["iqm"] == bootstrap_ci([drqv2], reps=200)
+    assert row["p_rlpd_gt_drqv2"] == poi_ci([rlpd], [drqv2], reps=200)
+    assert 0.0 < row["p_rlpd_gt_drqv2"].point < 1.0
 
 
 def test_seed_curves_tables_every_seed_and_the_reports_iqm(tmp_path, capsys):

@@ -1,4 +1,4 @@
-"""RLPD vs Online vs BC from pixels, per seed and aggregated, from a kept record plus any run dirs (docs/results/pixels.md).
+"""RLPD vs Online vs BC vs DrQ-v2 from pixels, per seed and aggregated, from a kept record plus any run dirs (docs/results/pixels.md).
 
 The pixel suite's runs take most of an hour each on a CPU, so they are spread over sessions and machines, and a
 run dir does not outlive the machine it ran on. `benchmarks/results/pixels_scores.csv` is the record: one row per
@@ -6,7 +6,8 @@ run dir does not outlive the machine it ran on. `benchmarks/results/pixels_score
 record with the evaluations of the suite's task in every run dir under the roots given, read the way `rlpd report`
 reads them (a run dir replaces all the record's rows of its variant and seed once it has evaluated as far, so a
 seed's curve is one run's), then prints, per evaluation step, every seed's score, the IQM with its 95 %
-stratified-bootstrap CI and P(RLPD > Online) with its CI (the report's own estimators, `rlpd_cli/report/stats.py`),
+stratified-bootstrap CI and P(RLPD > Online), P(RLPD > DrQ-v2) with their CIs (the report's own estimators,
+`rlpd_cli/report/stats.py`),
 and optionally plots the per-seed curves (`--plot`) or the report's own learning-curve figure of those scores
 (`--curves`: the rows written as run dirs in a temporary folder and drawn by `rlpd report`'s plotter):
 
@@ -15,7 +16,8 @@ and optionally plots the per-seed curves (`--plot`) or the report's own learning
     python -m benchmarks.analysis.pixel_seeds --curves docs/img/pixels_curves.png     # from the record alone
 
 `--save` writes the merged rows back to the record, so the next session's table starts from them. BC's steps are
-gradient steps; RLPD's and Online's are env steps (5 updates each at the suite's UTD 5).
+gradient steps; RLPD's and Online's are env steps (5 updates each at the suite's UTD 5), DrQ-v2's too (one update
+every 2 env steps, as its authors run it; `suites/pixels-baselines.yaml` runs it beside the other three).
 """
 
 from __future__ import annotations
@@ -29,7 +31,8 @@ import pandas as pd
 
 RECORD = Path(__file__).resolve().parents[1] / "results" / "pixels_scores.csv"
 COLUMNS = ["variant", "seed", "step", "score", "machine", "date"]
-VARIANTS = ("rlpd", "online", "bc")
+VARIANTS = ("rlpd", "online", "bc", "drqv2")
+VERSUS = ("online", "drqv2")  # P(RLPD > each) where both have seeds
 TASK = "dmc-cartpole-swingup-expert-gen"  # the suite's task; the record holds this task only
 
 
@@ -80,7 +83,8 @@ def _variant_order(col: pd.Series) -> pd.Series:
 
 
 def table(scores: pd.DataFrame, reps: int = 2000) -> list[dict]:
-    """Per evaluation step (> 0): per-variant seed scores, IQM [CI], and P(RLPD > Online) [CI]."""
+    """Per evaluation step (> 0): per-variant seed scores, IQM [CI], and P(RLPD > X) [CI] for X in VERSUS
+    (key p_rlpd_gt_X)."""
     from rlpd_cli.report.stats import bootstrap_ci, poi_ci
 
     out = []
@@ -95,8 +99,9 @@ def table(scores: pd.DataFrame, reps: int = 2000) -> list[dict]:
             per[variant] = x["score"].to_numpy(float)
             row[variant] = {"seeds": x["seed"].tolist(), "scores": per[variant].tolist(),
                             "iqm": bootstrap_ci([per[variant]], reps=reps)}
-        if "rlpd" in per and "online" in per and (per["rlpd"].size > 1 or per["online"].size > 1):
-            row["p_rlpd_gt_online"] = poi_ci([per["rlpd"]], [per["online"]], reps=reps)
+        for other in VERSUS:
+            if "rlpd" in per and other in per and (per["rlpd"].size > 1 or per[other].size > 1):
+                row[f"p_rlpd_gt_{other}"] = poi_ci([per["rlpd"]], [per[other]], reps=reps)
         out.append(row)
     return out
 
@@ -113,9 +118,10 @@ def print_table(rows: list[dict]) -> None:
                 v = row[variant]
                 seeds = " · ".join(f"s{s} {x:.1f}" for s, x in zip(v["seeds"], v["scores"], strict=True))
                 print(f"  {variant:<7} n={len(v['scores'])}  IQM {_fmt(v['iqm'])}   {seeds}")
-        if "p_rlpd_gt_online" in row:
-            p = row["p_rlpd_gt_online"]
-            print(f"  P(RLPD > Online) = {p.point:.2f} [{p.lo:.2f}, {p.hi:.2f}]")
+        for other, name in zip(VERSUS, ("Online", "DrQ-v2"), strict=True):
+            if f"p_rlpd_gt_{other}" in row:
+                p = row[f"p_rlpd_gt_{other}"]
+                print(f"  P(RLPD > {name}) = {p.point:.2f} [{p.lo:.2f}, {p.hi:.2f}]")
 
 
 def plot(scores: pd.DataFrame, rows: list[dict], path: Path) -> None:
@@ -124,7 +130,7 @@ def plot(scores: pd.DataFrame, rows: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    colors = {"rlpd": "tab:blue", "online": "tab:orange", "bc": "tab:green"}
+    colors = {"rlpd": "tab:blue", "online": "tab:orange", "bc": "tab:green", "drqv2": "tab:red"}
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     for variant in VARIANTS:
         runs = scores[(scores["variant"] == variant) & (scores["step"] > 0)]
@@ -177,7 +183,8 @@ def report_curves(scores: pd.DataFrame, path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("roots", nargs="*", type=Path, help="results roots of `rlpd run suites/pixels.yaml`")
+    parser.add_argument("roots", nargs="*", type=Path,
+                        help="results roots of `rlpd run suites/pixels.yaml` or `suites/pixels-baselines.yaml`")
     parser.add_argument("--record", type=Path, default=RECORD)
     parser.add_argument("--machine", default="unrecorded", help="what `lscpu` calls the CPU the roots ran on")
     parser.add_argument("--save", action="store_true", help="write the merged rows back to --record")
