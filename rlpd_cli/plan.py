@@ -50,7 +50,8 @@ def plan_suite(
     entries = _select(suite.tasks, [t.name for t in suite.tasks], tasks, "task")
     chosen_variants = _select(list(table), list(table), variants, "variant")
     if isinstance(seeds, int) and seeds < 1:
-        raise SuiteError(f"--seeds {seeds}: need at least one seed")
+        raise SuiteError(f"--seeds {seeds}: need at least one seed (a number is a count: --seeds 5 runs seeds 0-4; "
+                         f"seed 0 alone is --seeds 0-0)")
     if isinstance(seeds, list) and (not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0):
         raise SuiteError(f"--seeds {seeds}: need a non-empty list of distinct seeds >= 0")
     seeds_to_run = suite.seed_list if seeds is None else seed_list(seeds)

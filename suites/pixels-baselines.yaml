@@ -12,11 +12,10 @@
 # only gone from std 1.0 to 0.96: this is DrQ-v2's first 4k steps as the authors run it, not a tuned short run.
 #
 # Cost: rlpd / online ~50-95 min per run and bc ~12 min (measured for suites/pixels.yaml on the 2-core Xeon and
-# EPYC boxes). drqv2 ESTIMATED, not measured: 1,750 updates of batch 256 (4 convs of 32 filters on 64x64x9
-# frames, ~45 MFLOP per forward, ~4 forwards' worth per sample and update: ~46 GFLOP per update, ~0.5-1 s at
-# the 50-90 GFLOP/s these boxes reach) + 4,000 rendered steps + 5 evaluations of 3 episodes: ~20-40 min per
-# run. 20 runs: ~10-14 core-hours, ~5-7 h on 2 workers (the 15 shared with suites/pixels.yaml are reused if
-# already run: then only the 5 drqv2 runs, ~2-3.5 core-hours).
+# EPYC boxes). drqv2, measured on the 2-core AMD EPYC (docs/results/pixels.md "DrQ-v2"): 2,612-2,864 s per run
+# with two workers and a third training run beside them (1,750 updates of batch 256 + 4,000 rendered steps +
+# 5 evaluations of 3 episodes), peak RSS 1.3-1.5 GB. 20 runs: ~10-13 core-hours, ~5-7 h on 2 workers (the 15
+# shared with suites/pixels.yaml are reused if already run: then only the 5 drqv2 runs, ~3.5 h on 2 workers).
 # Run: `rlpd run suites/pixels-baselines.yaml --workers 2`; `--variants drqv2` for DrQ-v2 alone.
 name: pixels-baselines
 description: RLPD vs Online vs BC vs DrQ-v2 from 64x64 pixels on the embedded cartpole-swingup data (CPU-sized)
