@@ -32,6 +32,7 @@ import pandas as pd
 RECORD = Path(__file__).resolve().parents[1] / "results" / "pixels_scores.csv"
 COLUMNS = ["variant", "seed", "step", "score", "machine", "date"]
 VARIANTS = ("rlpd", "online", "bc", "drqv2")
+LABELS = {"rlpd": "RLPD", "online": "Online", "bc": "BC", "drqv2": "DrQ-v2"}  # the suites' labels
 VERSUS = ("online", "drqv2")  # P(RLPD > each) where both have seeds
 TASK = "dmc-cartpole-swingup-expert-gen"  # the suite's task; the record holds this task only
 
@@ -166,7 +167,7 @@ def report_curves(scores: pd.DataFrame, path: Path) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for (variant, seed), one in scores.sort_values("step").groupby(["variant", "seed"]):
             spec = specs.RunSpec(suite="pixels", task=specs.TaskEntry(name=TASK), variant=str(variant),
-                                 seed=int(seed), agent=specs.AgentConfig(),
+                                 seed=int(seed), agent=specs.AgentConfig(), label=LABELS.get(str(variant)),
                                  budget=specs.Budget(steps=int(one["step"].max())))
             run = RunDir(run_dir_for(Path(tmp), spec))
             run.write_spec(spec)
