@@ -119,10 +119,10 @@ def print_table(rows: list[dict]) -> None:
                 v = row[variant]
                 seeds = " · ".join(f"s{s} {x:.1f}" for s, x in zip(v["seeds"], v["scores"], strict=True))
                 print(f"  {variant:<7} n={len(v['scores'])}  IQM {_fmt(v['iqm'])}   {seeds}")
-        for other, name in zip(VERSUS, ("Online", "DrQ-v2"), strict=True):
+        for other in VERSUS:
             if f"p_rlpd_gt_{other}" in row:
                 p = row[f"p_rlpd_gt_{other}"]
-                print(f"  P(RLPD > {name}) = {p.point:.2f} [{p.lo:.2f}, {p.hi:.2f}]")
+                print(f"  P(RLPD > {LABELS[other]}) = {p.point:.2f} [{p.lo:.2f}, {p.hi:.2f}]")
 
 
 def plot(scores: pd.DataFrame, rows: list[dict], path: Path) -> None:

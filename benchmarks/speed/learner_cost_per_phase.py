@@ -87,7 +87,9 @@ def main(argv: list[str] | None = None) -> dict:
                      "critics": c.ensemble_size, "layer_norm": c.critic_layer_norm,
                      "critic_layers": c.critic_num_layers or c.num_layers, "hidden": c.hidden_dim,
                      "batch": c.batch_size, "rows": batch["rewards"].shape[1],
-                     "pretraining_agent": not getattr(agent, "finetuning", u["phase"] == "online"), "utd": c.utd, "s_per_call": s, "calls": u["calls"],
+                     # Off2On's agent says which phase it is; the other learners use one agent type for both
+                     "pretraining_agent": not getattr(agent, "finetuning", u["phase"] == "online"),
+                     "utd": c.utd, "s_per_call": s, "calls": u["calls"],
                      "hours": s * u["calls"] / 3600, "first_call_s": first,
                      "recompiles": recompiles})
     result = {"suite": args.suite, "load_before": load_before, "load_after": timing.load_after,

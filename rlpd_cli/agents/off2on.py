@@ -286,7 +286,7 @@ def over_members(fn: Any, *stacked: Any) -> Any:
 
     On a CPU one member after the other (`lax.map`): a member's CQL step evaluates its twin critics on
     (1 + 3·cql_n_actions)·B rows, whose activations fit the cache one member at a time but not N at once;
-    that is 1.4-1.7x faster than `vmap` at the CPU panel's size (docs/results/speed.md, "Off2On"). On an
+    that is 1.4-1.6x faster than `vmap` at the CPU panel's size (docs/results/speed.md, "Off2On"). On an
     accelerator all at once (`vmap`), where the N members' rows fill the device together. The members are
     independent, so both give the same numbers to float rounding (tests/test_off2on.py)."""
     if jax.default_backend() == "cpu":
