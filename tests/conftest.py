@@ -13,8 +13,18 @@ import pytest
 
 from rlpd_cli.agents.xla_flags import apply_cpu_xla_flags
 
-# The test process compiles with the workers' XLA flags, so that a program compiled here and the same program
-# compiled by a worker subprocess are one entry of the shared compilation cache (its key holds the flags).
+# The tests compile with LLVM's optimisation off (TEST_XLA_FLAGS): the same programs (XLA's HLO passes and
+# fusions, its library calls for dots and convolutions), machine code that takes half the time to make and runs
+# slower, which tiny networks run for a few hundred steps do not feel. Most of the suite's time is compiling
+# (docs/results/speed.md, "The test suite"). `XLA_FLAGS=--xla_backend_optimization_level=3 pytest` runs it at XLA's
+# default, as a user's runs compile; tests/test_install.py's README-install run always does.
+TEST_XLA_FLAGS: tuple[str, ...] = ("--xla_backend_optimization_level=0",)
+_set = {flag.split("=")[0] for flag in os.environ.get("XLA_FLAGS", "").split()}
+os.environ["XLA_FLAGS"] = " ".join([os.environ.get("XLA_FLAGS", ""),
+                                    *(flag for flag in TEST_XLA_FLAGS if flag.split("=")[0] not in _set)]).strip()
+# The test process compiles with the workers' XLA flags (inherited from this environment), so that a program
+# compiled here and the same program compiled by a worker subprocess are one entry of the shared compilation
+# cache (its key holds the flags).
 apply_cpu_xla_flags()
 
 

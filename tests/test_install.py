@@ -23,6 +23,7 @@ from pathlib import Path
 from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
 
+from tests.conftest import TEST_XLA_FLAGS
 from tests.test_runner import tiny_suite
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -90,6 +91,8 @@ def readme_env(tmp_path: Path) -> dict[str, str]:
     site.mkdir()
     (site / "sitecustomize.py").write_text(_BLOCKER)
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}  # the test session's cache settings
+    # and its compile-fast flags (conftest.py): this run compiles as a user's does
+    env["XLA_FLAGS"] = " ".join(flag for flag in env.get("XLA_FLAGS", "").split() if flag not in TEST_XLA_FLAGS)
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(site), os.environ.get("PYTHONPATH")]))
     env["RLPD_BLOCKED_MODULES"] = ",".join(sorted(blocked_modules()))
     env["RLPD_COMPILE_CACHE"] = str(tmp_path / "xla")
@@ -113,6 +116,7 @@ def test_the_limit_refuses_what_only_the_test_extras_install(tmp_path):
 def test_a_readme_install_run_keeps_its_compiled_programs(tmp_path, minari_store):
     """A run in the README's install writes the persistent compilation cache and logs no warning about it."""
     env = readme_env(tmp_path)
+    assert not set(TEST_XLA_FLAGS) & set(env["XLA_FLAGS"].split())
     out = tmp_path / "out"
     result = subprocess.run([sys.executable, "-m", "rlpd_cli", "run", str(tiny_suite(tmp_path, steps=200)),
                              "--out", str(out)], env=env, capture_output=True, text=True, timeout=300)
