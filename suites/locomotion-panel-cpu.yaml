@@ -6,9 +6,9 @@
 # recipe (docs/learners.md "Off2On": 5 CQL agents, UTD 1, balanced replay, T 5) at the same 2 x 64 width,
 # its behaviour-cloning start scaled with the pre-training (official 40k of 1M steps -> 800 of 20k).
 # Cost, measured on a 2-core AMD EPYC (docs/results/locomotion-panel.md): RLPD 251-308 s per run, IQL +
-# fine-tuning 77-87 s, SACfD 36-42 s (their 30 runs ~ 30 min with --workers 2); Off2On 52 min for one run beside
-# two other training runs (0.146 s per pre-training step: 5 CQL agents; 0.02 s per fine-tuning env step),
-# ~ 35-40 core-minutes, so its 10 runs are ~ 6 core-hours, ~ 3 h two at a time: most of the suite.
+# fine-tuning 77-87 s, SACfD 36-42 s (their 30 runs ~ 30 min with --workers 2); Off2On 1,728-2,164 s a run
+# two at a time (0.083-0.103 s per pre-training step: 5 CQL agents; 78-130 s for the 10k fine-tuning steps),
+# ~ 30 core-minutes, so its 10 runs are ~ 5 core-hours, ~ 2.5 h two at a time: most of the suite.
 #   rlpd run suites/locomotion-panel-cpu.yaml && rlpd report results/locomotion-panel-cpu
 name: locomotion-panel-cpu
 description: Locomotion panel (paper Fig. 3) at CPU size - RLPD vs Off2On vs IQL + fine-tuning vs SACfD
