@@ -13,11 +13,13 @@ import pytest
 
 from rlpd_cli.agents.xla_flags import apply_cpu_xla_flags
 
-# The tests compile with LLVM's optimisation off (TEST_XLA_FLAGS): the same programs (XLA's HLO passes and
-# fusions, its library calls for dots and convolutions), machine code that takes half the time to make and runs
-# slower, which tiny networks run for a few hundred steps do not feel. Most of the suite's time is compiling
-# (docs/results/speed.md, "The test suite"). `XLA_FLAGS=--xla_backend_optimization_level=3 pytest` runs it at XLA's
-# default, as a user's runs compile; tests/test_install.py's README-install run always does.
+# The tests compile with LLVM's optimisation off (TEST_XLA_FLAGS): the same optimised HLO programs (XLA's passes
+# and fusion decisions, its library calls for dots and convolutions; the RLPD update's `compile().as_text()` is
+# identical line for line), machine code made in half the time that runs slower (~10x at the quickstart's
+# size), which tiny networks run for a few hundred steps do not feel: most of the suite's time was compiling
+# (docs/results/speed.md, "The test suite"). `XLA_FLAGS=--xla_backend_optimization_level=3 pytest` runs it
+# as a user's runs compile; tests/test_install.py's README-install run always does.
+# (`--xla_cpu_use_fusion_emitters=false` would compile faster still, but changes the fused HLO: not kept.)
 TEST_XLA_FLAGS: tuple[str, ...] = ("--xla_backend_optimization_level=0",)
 _set = {flag.split("=")[0] for flag in os.environ.get("XLA_FLAGS", "").split()}
 os.environ["XLA_FLAGS"] = " ".join([os.environ.get("XLA_FLAGS", ""),

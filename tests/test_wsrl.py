@@ -76,8 +76,9 @@ def test_calql_with_a_critic_subset_takes_the_min_of_a_random_z():
     target = agent.target_critic.replace(params=jax.tree.map(
         lambda p: p + 0.3 * jax.random.normal(jax.random.PRNGKey(1), p.shape), agent.target_critic.params))
     key = jax.random.PRNGKey(7)
-    *_, info = calql.critic_step(nets, cfg, agent.critic, target, agent.cql_multiplier, agent.actor.params,
-                                 jnp.float32(0.1), batch, key)
+    critic_step = jax.jit(calql.critic_step, static_argnums=(0, 1))  # as the update runs it: one program, not op by op
+    *_, info = critic_step(nets, cfg, agent.critic, target, agent.cql_multiplier, agent.actor.params,
+                           jnp.float32(0.1), batch, key)
     # by hand: the same keys, the subset from the target key, min over those Z target critics
     k_target, *_ = jax.random.split(key, 4)
     k_target, k_subset = jax.random.split(k_target)
@@ -92,8 +93,8 @@ def test_calql_with_a_critic_subset_takes_the_min_of_a_random_z():
     everything = batch["rewards"] + cfg.discount * all_q.min(axis=0)
     assert float(info["target_q_mean"]) >= float(everything.mean())
     full = cfg.model_copy(update={"num_min_qs": 4})
-    *_, info_all = calql.critic_step(calql.networks(full, 2), full, agent.critic, target, agent.cql_multiplier,
-                                     agent.actor.params, jnp.float32(0.1), batch, key)
+    *_, info_all = critic_step(calql.networks(full, 2), full, agent.critic, target, agent.cql_multiplier,
+                               agent.actor.params, jnp.float32(0.1), batch, key)
     k_all = jax.random.split(key, 4)[0]  # Z = E: the target key is not split (Cal-QL runs keep their draws)
     next_all, _ = calql.sample_tanh_normal(k_all, mean, log_std)
     y_all = batch["rewards"] + cfg.discount * nets.critic.apply({"params": target.params}, batch["next_observations"],
