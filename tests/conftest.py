@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from rlpd_cli.agents.xla_flags import apply_cpu_xla_flags
+from rlpd_cli.agents.xla_flags import CPU_XLA_FLAGS, apply_cpu_xla_flags
 
 # The tests compile with LLVM's optimisation off (TEST_XLA_FLAGS): the same optimised HLO programs (XLA's passes
 # and fusion decisions, its library calls for dots and convolutions; the RLPD update's `compile().as_text()` is
@@ -21,13 +21,10 @@ from rlpd_cli.agents.xla_flags import apply_cpu_xla_flags
 # as a user's runs compile; tests/test_install.py's README-install run always does.
 # (`--xla_cpu_use_fusion_emitters=false` would compile faster still, but changes the fused HLO: not kept.)
 TEST_XLA_FLAGS: tuple[str, ...] = ("--xla_backend_optimization_level=0",)
-_set = {flag.split("=")[0] for flag in os.environ.get("XLA_FLAGS", "").split()}
-os.environ["XLA_FLAGS"] = " ".join([os.environ.get("XLA_FLAGS", ""),
-                                    *(flag for flag in TEST_XLA_FLAGS if flag.split("=")[0] not in _set)]).strip()
-# The test process compiles with the workers' XLA flags (inherited from this environment), so that a program
+# The test process compiles with the workers' XLA flags (which inherit this environment's), so that a program
 # compiled here and the same program compiled by a worker subprocess are one entry of the shared compilation
 # cache (its key holds the flags).
-apply_cpu_xla_flags()
+apply_cpu_xla_flags(flags=TEST_XLA_FLAGS + CPU_XLA_FLAGS)
 
 
 def session_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:

@@ -32,7 +32,7 @@ import pandas as pd
 RECORD = Path(__file__).resolve().parents[1] / "results" / "pixels_scores.csv"
 COLUMNS = ["variant", "seed", "step", "score", "machine", "date"]
 VARIANTS = ("rlpd", "online", "bc", "drqv2")
-LABELS = {"rlpd": "RLPD", "online": "Online", "bc": "BC", "drqv2": "DrQ-v2"}  # the suites' labels
+LABELS = {"rlpd": "RLPD", "online": "Online", "bc": "BC", "drqv2": "DrQ-v2"}  # names in the table and figure
 VERSUS = ("online", "drqv2")  # P(RLPD > each) where both have seeds
 TASK = "dmc-cartpole-swingup-expert-gen"  # the suite's task; the record holds this task only
 

@@ -19,12 +19,13 @@ from rlpd_cli.paths import user_cache_root
 CPU_XLA_FLAGS: tuple[str, ...] = ("--xla_cpu_experimental_ynn_fusion_type=individual_dot",)
 
 
-def apply_cpu_xla_flags(environ: dict[str, str] | None = None) -> str:
-    """Add CPU_XLA_FLAGS to XLA_FLAGS (flags already set there win). Returns the new XLA_FLAGS."""
+def apply_cpu_xla_flags(environ: dict[str, str] | None = None, flags: tuple[str, ...] = CPU_XLA_FLAGS) -> str:
+    """Add `flags` (the worker's CPU_XLA_FLAGS unless given) to XLA_FLAGS; flags already set there win.
+    Returns the new XLA_FLAGS."""
     env = os.environ if environ is None else environ
     current = env.get("XLA_FLAGS", "").split()
     names = {flag.split("=")[0] for flag in current}
-    merged = current + [flag for flag in CPU_XLA_FLAGS if flag.split("=")[0] not in names]
+    merged = current + [flag for flag in flags if flag.split("=")[0] not in names]
     env["XLA_FLAGS"] = " ".join(merged)
     return env["XLA_FLAGS"]
 
