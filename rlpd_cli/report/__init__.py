@@ -25,7 +25,6 @@ from rich.console import Console
 from rlpd_cli.errors import RlpdError, storage_faults
 from rlpd_cli.report import html, tables
 from rlpd_cli.report.collect import collect
-from rlpd_cli.report.plots import Plotter
 from rlpd_cli.report.stability import FELL, LAST, SOLVED
 from rlpd_cli.report.summary import Scores, summarize
 
@@ -115,6 +114,10 @@ def _write_report(collected, results_dir: Path, out: Path, formats: tuple[str, .
     resources = tables.resources_frame(collected.runs)
     files += tables.write_resources(resources, out)
     names = {**collected.labels, **(labels or {})}
+    # here, not at the top: matplotlib's import (~0.5 s) is paid by the report, never by `rlpd run`'s verdict
+    # (report.verdict), which every launcher prints
+    from rlpd_cli.report.plots import Plotter
+
     files += Plotter(scores, out, formats, ref, seed=seed, labels=names).all(collected.factors)
     files.append(html.write_html(out / "index.html", display, notes, result.warnings, files, resources, videos,
                                  title=f"RLPD report: {results_dir.resolve().name}"))
