@@ -16,9 +16,9 @@ from tests.test_runner import ctrl_c_after_step, tiny_suite
 
 def test_truncated_checkpoint_falls_back_to_the_previous_one_and_says_so(tmp_path, minari_store):
     out = tmp_path / "out"
-    # 3000 steps: with a warm compile cache a tiny run does ~500 steps/s, and a shorter one can finish before the
-    # Ctrl-C lands (then it keeps no checkpoint to truncate)
-    cmd, output = ctrl_c_after_step(tiny_suite(tmp_path, steps=3000), out)  # checkpoint_every 100
+    # the worker is frozen before the Ctrl-C (ctrl_c_after_step), so the run cannot finish first and keep no
+    # checkpoint to truncate
+    cmd, output = ctrl_c_after_step(tiny_suite(tmp_path, steps=1200), out)  # checkpoint_every 100
     (rd,) = find_run_dirs(out)
     newest, previous = rd.path / "checkpoint", rd.path / "checkpoint.prev"
     newest_step = json.loads((newest / "loop.json").read_text())["step"]
@@ -47,7 +47,7 @@ def test_truncated_checkpoint_falls_back_to_the_previous_one_and_says_so(tmp_pat
     assert f"resumed from the previous checkpoint checkpoint.prev/ (step {previous_step})" in status["warning"]
     assert "resumed from the previous checkpoint" in rd.worker_log.read_text()
     evals = pd.read_csv(rd.path / "eval.csv")
-    assert list(evals["step"]) == list(range(0, 3001, 150))  # rows after the restored step were redone once
+    assert list(evals["step"]) == list(range(0, 1201, 150))  # rows after the restored step were redone once
     train = pd.read_csv(rd.path / "train.csv")
     assert train["step"].is_unique and train["step"].is_monotonic_increasing
     assert not newest.exists() and not previous.exists()  # a finished run keeps no checkpoint

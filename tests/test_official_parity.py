@@ -141,3 +141,24 @@ def test_argument_errors_exit_2_without_traceback(tmp_path):
         assert message in proc.stderr and "Traceback" not in proc.stderr, (args, proc.stderr)
     proc = run_script()  # --official is required (argparse's own usage error)
     assert proc.returncode == 2 and "--official" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_the_speed_ab_times_both_updates_interleaved_once_neither_compiles():
+    """benchmarks/speed/official_ab.py at a tiny size: both learners timed in the same rounds, after their
+    warm-up calls stopped compiling (the official update compiles on its first few calls)."""
+    reason = official_skip_reason()
+    if reason:
+        pytest.skip(reason)
+    proc = subprocess.run([sys.executable, "-m", "benchmarks.speed.official_ab", "--official", str(official_clone()),
+                           "--tiny", "--configs", "locomotion", "--rounds", "2", "--calls", "1", "--json"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    (row,) = json.loads(proc.stdout.strip().splitlines()[-1])["configs"]
+    assert row["config"] == "locomotion" and row["rounds"] == 2
+    for name in ("ours", "official"):
+        first = row[f"{name}_first_calls_s"]
+        assert len(first) >= 2 and first[-1] < first[0] / 4, (name, first)  # the last warm-up call compiled nothing
+        assert row[f"{name}_s_per_env_step"] > 0
+    assert row["ours_over_official"] == pytest.approx(row["ours_s_per_env_step"] / row["official_s_per_env_step"],
+                                                      rel=0.02)
+    assert 0 < row["ceiling_over_official"] and row["ceiling_gflops_per_s"] > 0

@@ -101,20 +101,18 @@ def time_calls(update: Any, state: Any, batch: Any, rounds: int, calls: int, blo
     return {"first_call_s": first, "s_per_env_step": statistics.median(per_call), "rounds": per_call}
 
 
-def time_ours(config: str, tiny: bool, rounds: int, calls: int) -> dict[str, Any]:
-    import jax
-
+def ours_update(config: str, tiny: bool) -> tuple[Any, Any, Any]:
+    """(update, agent, batch) of our learner at `config`: update(agent, batch) -> (agent, metrics)."""
     from rlpd_cli import agents
 
     cfg = config_for(config, tiny)
-    agent = agents.create_agent(cfg, OBS_DIM, ACT_DIM, seed=0)
-    result = time_calls(agents.update, agent, random_batch(cfg), rounds, calls, jax.block_until_ready)
-    return {"learner": "ours", "config": config, **result}
+    return agents.update, agents.create_agent(cfg, OBS_DIM, ACT_DIM, seed=0), random_batch(cfg)
 
 
-def time_official(config: str, tiny: bool, rounds: int, calls: int, official: Path) -> dict[str, Any]:
+def official_update(config: str, tiny: bool, official: Path) -> tuple[Any, Any, Any, dict[str, str]]:
+    """(update, learner, batch, versions) of the official learner at `config`, on the same random data as
+    ours (its batch is the U minibatches as one [U·B] batch, which its update splits)."""
     import gymnasium
-    import jax
     import numpy as np
     from flax.core import freeze
 
@@ -131,8 +129,23 @@ def time_official(config: str, tiny: bool, rounds: int, calls: int, official: Pa
     def update(state: Any, b: Any) -> Any:
         return state.update(b, cfg.utd)
 
+    return update, learner, batch, off.versions
+
+
+def time_ours(config: str, tiny: bool, rounds: int, calls: int) -> dict[str, Any]:
+    import jax
+
+    update, agent, batch = ours_update(config, tiny)
+    result = time_calls(update, agent, batch, rounds, calls, jax.block_until_ready)
+    return {"learner": "ours", "config": config, **result}
+
+
+def time_official(config: str, tiny: bool, rounds: int, calls: int, official: Path) -> dict[str, Any]:
+    import jax
+
+    update, learner, batch, versions = official_update(config, tiny, official)
     result = time_calls(update, learner, batch, rounds, calls, jax.block_until_ready)
-    return {"learner": "official", "config": config, "official_versions": off.versions, **result}
+    return {"learner": "official", "config": config, "official_versions": versions, **result}
 
 
 def child(args: argparse.Namespace) -> int:

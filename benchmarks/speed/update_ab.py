@@ -3,12 +3,15 @@
     python -m benchmarks.speed.update_ab                       # quickstart and paper (locomotion) size
     python -m benchmarks.speed.update_ab --sizes quickstart --rounds 15 --calls 5
     python -m benchmarks.speed.update_ab --json                # last line: one JSON object
+    python -m benchmarks.speed.update_ab --peeled --sizes quickstart   # the last critic step beside the actor step
 
 "old" is `rlpd_cli.agents.sac.update` as it is. "new" is `hoisted_update` below, a candidate with the same math:
 every critic step's random draws (the noise ε of ã', the target subset Z, the dropout keys) drawn for all U steps
 at once, vmapped, before the `lax.scan`, instead of inside each step, where XLA:CPU runs the random-number
 generator's rolled threefry loop (5 rounds) several times per critic step; `--subset-only` hoists only Z's draw
-(a shuffle: two such loops and a sort), leaving ε to be drawn inside. The candidate is built from `sac`'s own
+(a shuffle: two such loops and a sort), leaving ε to be drawn inside. `--peeled` times `peeled_update` instead:
+the last critic step taken out of the scan and run in one piece with the actor and temperature step after it
+(`sac.critic_step` and `sac.actor_step` themselves, the same keys). The candidates are built from `sac`'s own
 pieces (`actor_step`, `td_target`, `sample_critic_subset`, the networks). Both start from the same agent and
 batches; the script first checks that they give the same parameters and metrics over a few updates (float32
 rounding), then times them in alternating rounds (old, new, new, old, ...) so that load from other processes
@@ -126,6 +129,40 @@ def hoisted_update(subset_only: bool):
     return update
 
 
+def peeled_update():
+    """`sac.update` (state agents) with its last critic step out of the `lax.scan`, in one straight-line piece
+    with the actor and temperature step that follows it, so that XLA can schedule and fuse the two together:
+    the same steps, keys and order."""
+    @functools.partial(jax.jit, donate_argnums=0)
+    def update(agent: sac.Agent, batch: kit.Batch) -> tuple[sac.Agent, dict[str, jax.Array]]:
+        config = agent.config
+        nets = sac.networks(config, agent.act_dim)
+        batch = kit.prepare_batch(batch, agent)
+        rng, step_keys, actor_key = sac.update_keys(agent.rng, config.utd)
+        alpha = nets.temperature.apply({"params": agent.temperature.params})
+
+        def step(critic, target, minibatch, key):
+            return sac.critic_step(nets, config, critic, target, agent.actor.params, alpha, minibatch, key)
+
+        def body(carry, xs):
+            critic, target, info = step(*carry, *xs)
+            return (critic, target), info
+
+        first = jax.tree.map(lambda x: x[:-1], (batch, step_keys))
+        (critic, target), infos = jax.lax.scan(body, (agent.critic, agent.target_critic), first)
+        last = jax.tree.map(lambda x: x[-1], batch)
+        critic, target, info = step(critic, target, last, step_keys[-1])
+        infos = jax.tree.map(lambda xs, x: jnp.concatenate([xs, x[None]]), infos, info)
+        actor, temperature, actor_info = sac.actor_step(nets, config, agent.actor, agent.temperature,
+                                                        critic.params, last, actor_key)
+        metrics = {**kit.scan_metrics(infos), **actor_info}
+        new_agent = agent.replace(actor=actor, critic=critic, target_critic=target, temperature=temperature,
+                                  rng=rng, step=agent.step + 1, critic_step=agent.critic_step + config.utd)
+        return new_agent, kit.float32_metrics(metrics)
+
+    return update
+
+
 UPDATES: dict = {"old": sac.update, "new": hoisted_update(subset_only=False)}
 
 
@@ -205,11 +242,14 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--rounds", type=int, default=10, help="alternating rounds (each: old then new, or reversed)")
     parser.add_argument("--calls", type=int, default=0, help="updates per round (default: 10 quickstart, 2 paper size)")
     parser.add_argument("--subset-only", action="store_true", help="hoist only the target subset's draw")
+    parser.add_argument("--peeled", action="store_true",
+                        help="candidate: the last critic step out of the scan, beside the actor and temperature step")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     parser.add_argument("--xla-flags", default=None, help="XLA_FLAGS for this run (default: the learner's CPU flags)")
     args = parser.parse_args(argv)
-    UPDATES["new"] = hoisted_update(subset_only=args.subset_only)
-    result = {"candidate": "hoisted subset draw" if args.subset_only else "hoisted draws","cpu": cpu_model(), "cpus": os.cpu_count(), "jax": jax.__version__,
+    UPDATES["new"] = peeled_update() if args.peeled else hoisted_update(subset_only=args.subset_only)
+    candidate = "peeled last critic step" if args.peeled else "hoisted subset draw" if args.subset_only else "hoisted draws"
+    result = {"candidate": candidate, "cpu": cpu_model(), "cpus": os.cpu_count(), "jax": jax.__version__,
               "xla_flags": os.environ.get("XLA_FLAGS", ""), "sizes": []}
     for size in args.sizes:
         calls = args.calls or (10 if size == "quickstart" else 2)
