@@ -99,6 +99,18 @@ def _critic_step(nets, config, critic, target, actor_params, alpha, batch, draws
     return kit.TrainState(params, opt_state), target, info
 
 
+def _actor_step_and_agent(nets, agent, critic, target, infos, last, actor_key, rng):
+    """What `sac.update` does after its critic steps: the actor and temperature step on the last minibatch, the
+    metrics, the next agent."""
+    config = agent.config
+    actor, temperature, actor_info = sac.actor_step(nets, config, agent.actor, agent.temperature, critic.params,
+                                                    last, actor_key)
+    metrics = {**kit.scan_metrics(infos), **actor_info}
+    new_agent = agent.replace(actor=actor, critic=critic, target_critic=target, temperature=temperature, rng=rng,
+                              step=agent.step + 1, critic_step=agent.critic_step + config.utd)
+    return new_agent, kit.float32_metrics(metrics)
+
+
 def hoisted_update(subset_only: bool):
     """`sac.update` (state agents) with its critic steps' draws made before the scan."""
     @functools.partial(jax.jit, donate_argnums=0)
@@ -118,13 +130,8 @@ def hoisted_update(subset_only: bool):
             return (critic, target), info
 
         (critic, target), infos = jax.lax.scan(body, (agent.critic, agent.target_critic), (batch, draws))
-        last = jax.tree.map(lambda x: x[-1], batch)
-        actor, temperature, actor_info = sac.actor_step(nets, config, agent.actor, agent.temperature,
-                                                        critic.params, last, actor_key)
-        metrics = {**kit.scan_metrics(infos), **actor_info}
-        new_agent = agent.replace(actor=actor, critic=critic, target_critic=target, temperature=temperature,
-                                  rng=rng, step=agent.step + 1, critic_step=agent.critic_step + config.utd)
-        return new_agent, kit.float32_metrics(metrics)
+        return _actor_step_and_agent(nets, agent, critic, target, infos, jax.tree.map(lambda x: x[-1], batch),
+                                     actor_key, rng)
 
     return update
 
@@ -153,12 +160,7 @@ def peeled_update():
         last = jax.tree.map(lambda x: x[-1], batch)
         critic, target, info = step(critic, target, last, step_keys[-1])
         infos = jax.tree.map(lambda xs, x: jnp.concatenate([xs, x[None]]), infos, info)
-        actor, temperature, actor_info = sac.actor_step(nets, config, agent.actor, agent.temperature,
-                                                        critic.params, last, actor_key)
-        metrics = {**kit.scan_metrics(infos), **actor_info}
-        new_agent = agent.replace(actor=actor, critic=critic, target_critic=target, temperature=temperature,
-                                  rng=rng, step=agent.step + 1, critic_step=agent.critic_step + config.utd)
-        return new_agent, kit.float32_metrics(metrics)
+        return _actor_step_and_agent(nets, agent, critic, target, infos, last, actor_key, rng)
 
     return update
 
