@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -440,3 +442,12 @@ def test_seeds_still_pretraining_give_no_score_at_an_online_step_and_no_warning(
     row = _row(result, "pointmaze-umaze", "wsrl")
     assert np.isnan(row["score_at_50"]) and np.isnan(row["iqm_at_50"])
     assert _row(result, "pointmaze-umaze", "rlpd")["iqm_at_50"] == pytest.approx(50.0)
+
+
+def test_the_verdict_every_launcher_prints_does_not_import_matplotlib():
+    # rlpd run prints report.verdict's lines; the plotting module (and matplotlib, ~0.5 s) loads only to draw
+    code = ("import sys, rlpd_cli.runner, rlpd_cli.report.verdict, rlpd_cli.report; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib' or m == 'rlpd_cli.report.plots'))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
