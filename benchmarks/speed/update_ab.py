@@ -99,6 +99,14 @@ def _critic_step(nets, config, critic, target, actor_params, alpha, batch, draws
     return kit.TrainState(params, opt_state), target, info
 
 
+def _update_start(agent, batch):
+    """What `sac.update` does before its critic steps (state agents): config, networks, batch, keys, α."""
+    config = agent.config
+    nets = sac.networks(config, agent.act_dim)
+    return (config, nets, kit.prepare_batch(batch, agent), sac.update_keys(agent.rng, config.utd),
+            nets.temperature.apply({"params": agent.temperature.params}))
+
+
 def _actor_step_and_agent(nets, agent, critic, target, infos, last, actor_key, rng):
     """What `sac.update` does after its critic steps: the actor and temperature step on the last minibatch, the
     metrics, the next agent."""
@@ -115,11 +123,7 @@ def hoisted_update(subset_only: bool):
     """`sac.update` (state agents) with its critic steps' draws made before the scan."""
     @functools.partial(jax.jit, donate_argnums=0)
     def update(agent: sac.Agent, batch: kit.Batch) -> tuple[sac.Agent, dict[str, jax.Array]]:
-        config = agent.config
-        nets = sac.networks(config, agent.act_dim)
-        batch = kit.prepare_batch(batch, agent)
-        rng, step_keys, actor_key = sac.update_keys(agent.rng, config.utd)
-        alpha = nets.temperature.apply({"params": agent.temperature.params})
+        config, nets, batch, (rng, step_keys, actor_key), alpha = _update_start(agent, batch)
         draws = jax.vmap(functools.partial(_draws, config, agent.act_dim, subset_only))(step_keys)
 
         def body(carry, xs):
@@ -142,11 +146,7 @@ def peeled_update():
     the same steps, keys and order."""
     @functools.partial(jax.jit, donate_argnums=0)
     def update(agent: sac.Agent, batch: kit.Batch) -> tuple[sac.Agent, dict[str, jax.Array]]:
-        config = agent.config
-        nets = sac.networks(config, agent.act_dim)
-        batch = kit.prepare_batch(batch, agent)
-        rng, step_keys, actor_key = sac.update_keys(agent.rng, config.utd)
-        alpha = nets.temperature.apply({"params": agent.temperature.params})
+        config, nets, batch, (rng, step_keys, actor_key), alpha = _update_start(agent, batch)
 
         def step(critic, target, minibatch, key):
             return sac.critic_step(nets, config, critic, target, agent.actor.params, alpha, minibatch, key)
