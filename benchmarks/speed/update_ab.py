@@ -20,7 +20,7 @@ load average. On a loaded machine read both: wall time there is mostly waiting f
 XLA's worker threads spinning.
 
 Sizes: quickstart = suites/quickstart.yaml's agent (E 10, Z 1, 2 × 64 LayerNorm, batch 96, UTD 10, PointMaze
-obs 8 / act 2); locomotion / antmaze = the paper's (E 10, 2 or 3 × 256, batch 256, UTD 20).
+obs 8 / act 2); locomotion / antmaze = the paper's (E 10, 2 or 3 × 256, batch 256, UTD 20); tiny = the test's.
 """
 
 from __future__ import annotations
@@ -50,6 +50,7 @@ SIZES: dict[str, tuple[int, int, dict]] = {
                               utd=10, init_temperature=0.1, batch_size=96)),
     "locomotion": (17, 6, dict(ensemble_size=10, num_min_qs=2, num_layers=2, backup_entropy=True)),
     "antmaze": (29, 8, dict(ensemble_size=10, num_min_qs=1, num_layers=3, backup_entropy=False)),
+    "tiny": (8, 2, dict(hidden_dim=16, ensemble_size=2, num_min_qs=1, utd=2, batch_size=16)),  # the test's
 }
 
 
