@@ -12,12 +12,11 @@ of HalfCheetah's shape (17 / 6) held in RAM, for a per-million-transitions figur
 from __future__ import annotations
 
 import argparse
-import platform
-import subprocess
 import time
 
 import numpy as np
 
+from benchmarks.speed.quickstart_split import cpu_name
 from rlpd_cli.data.checks import check_episodes, checked
 from rlpd_cli.data.offline import RawEpisodes
 from rlpd_cli.data.store import load_raw
@@ -31,14 +30,6 @@ def best(fn, repeats: int = 5) -> float:
         fn()
         times.append(time.perf_counter() - start)
     return min(times)
-
-
-def cpu() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
-        return next(line.split(":", 1)[1].strip() for line in out.splitlines() if line.startswith("Model name"))
-    except (OSError, StopIteration):
-        return platform.processor() or "unknown CPU"
 
 
 def main() -> None:
@@ -57,7 +48,7 @@ def main() -> None:
     checked(raw, label, bounds)  # records the answer beside the cache
     cached = best(lambda: checked(raw, label, bounds))
     mb = (raw.observations.nbytes + raw.actions.nbytes + raw.rewards.nbytes) / 2**20
-    print(f"CPU: {cpu()}")
+    print(f"CPU: {cpu_name()}")
     print(f"{task.dataset}: {raw.size:,} transitions, {len(raw.episode_lengths):,} episodes, obs {raw.observations.shape[1]}, "
           f"act {raw.actions.shape[1]}, {mb:.1f} MiB checked")
     print(f"open from the .npy cache (baseline): {opened * 1e3:.1f} ms")

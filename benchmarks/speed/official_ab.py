@@ -34,7 +34,7 @@ from benchmarks.speed import (
     learner_throughput,
     xla_env,  # noqa: F401  (sets XLA_FLAGS before JAX's backend starts: nothing above starts it)
 )
-from benchmarks.speed.update_ab import cpu_model
+from benchmarks.speed.quickstart_split import cpu_name
 
 
 def _timed(update: Any, state: Any, batch: Any, calls: int) -> tuple[Any, float]:
@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                         help="XLA_FLAGS for both (default: rlpd's CPU flags; '' for XLA's defaults, as the official "
                              "learner's users run it)")
     args = parser.parse_args(argv)
-    result: dict[str, Any] = {"cpu": cpu_model(), "cpus": os.cpu_count(), "jax": jax.__version__,
+    result: dict[str, Any] = {"cpu": cpu_name(), "cpus": os.cpu_count(), "jax": jax.__version__,
                               "xla_flags": os.environ.get("XLA_FLAGS", ""), "configs": []}
     for config in args.configs:
         row = compare(config, args.official, args.rounds, args.calls, args.tiny)

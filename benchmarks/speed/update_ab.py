@@ -29,7 +29,6 @@ import argparse
 import functools
 import json
 import os
-import platform
 import statistics
 import time
 
@@ -39,6 +38,7 @@ import numpy as np
 import optax
 
 from benchmarks.speed import xla_env  # noqa: F401  (first: sets XLA_FLAGS before JAX's backend starts)
+from benchmarks.speed.quickstart_split import cpu_name
 from rlpd_cli.agents import create_agent, encoders, kit, sac
 from rlpd_cli.agents.config import AgentConfig
 from rlpd_cli.agents.networks import sample_tanh_normal
@@ -169,17 +169,6 @@ def peeled_update():
 UPDATES: dict = {"old": sac.update, "new": hoisted_update(subset_only=False)}
 
 
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def max_differences(size: str, updates: int = 3) -> dict[str, float]:
     """Largest |old − new| over every parameter / optimiser leaf and over the metrics after `updates` updates
     from the same agent and batches, and the largest |value| for scale."""
@@ -252,7 +241,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser.parse_args(argv)
     UPDATES["new"] = peeled_update() if args.peeled else hoisted_update(subset_only=args.subset_only)
     candidate = "peeled last critic step" if args.peeled else "hoisted subset draw" if args.subset_only else "hoisted draws"
-    result = {"candidate": candidate, "cpu": cpu_model(), "cpus": os.cpu_count(), "jax": jax.__version__,
+    result = {"candidate": candidate, "cpu": cpu_name(), "cpus": os.cpu_count(), "jax": jax.__version__,
               "xla_flags": os.environ.get("XLA_FLAGS", ""), "sizes": []}
     for size in args.sizes:
         calls = args.calls or (10 if size == "quickstart" else 2)
