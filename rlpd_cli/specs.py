@@ -507,13 +507,10 @@ def _allowed_keys(loc: tuple[Any, ...]) -> list[str]:
 
 
 def _field_hint(exc: ValidationError, model: type[BaseModel] = AgentConfig) -> str | None:
+    """Where to read the valid fields, for an unknown key (the message already names a close match)."""
     where = "`rlpd config` for every agent field" if model is AgentConfig else "the suite format in the README"
-    for err in exc.errors():
-        if err["type"] == "extra_forbidden":
-            close = difflib.get_close_matches(str(err["loc"][-1]), list(model.model_fields), n=1)
-            if close:
-                return f"did you mean {close[0]!r}? (see {where})"
-            return f"see {where}"
+    if any(err["type"] == "extra_forbidden" for err in exc.errors()):
+        return f"see {where}"
     return None
 
 

@@ -68,7 +68,7 @@ def test_set_unknown_agent_field_keeps_its_prefix_and_lists_agent_fields(tmp_pat
     assert {"actor_lr", "algo", "backup_entropy", "utd"} <= set(allowed.split(", ")) and "launcher" not in allowed
     budget = rlpd("run", str(tiny_suite(tmp_path)), "--set", "budget.evel_every=3", "--dry-run")
     assert budget.returncode == 2 and "--set budget.evel_every=3: budget.evel_every" in budget.stderr
-    assert "did you mean 'eval_every'" in budget.stderr
+    assert "did you mean 'eval_every'" in budget.stderr and budget.stderr.count("did you mean") == 1  # said once
 
 
 def test_version_exit_codes_and_completion():
