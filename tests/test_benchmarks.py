@@ -215,13 +215,15 @@ def test_pytest_time_reads_durations_and_the_outcome_line_as_pytest_prints_them(
     assert parse_pytest("===== 610 passed, 1 skipped in 1028.12s (0:17:08) =====")["outcome"]["pytest_s"] == 1028.12
 
 
-def test_update_ab_checks_a_candidate_gives_the_same_parameters_then_times_both():
-    proc = subprocess.run([sys.executable, "-m", "benchmarks.speed.update_ab", "--peeled", "--sizes", "tiny",
+@pytest.mark.parametrize(("option", "candidate"), [(["--peeled"], "peeled last critic step"),
+                                                   (["--unroll", "2"], "scan unrolled 2")])
+def test_update_ab_checks_a_candidate_gives_the_same_parameters_then_times_both(option, candidate):
+    proc = subprocess.run([sys.executable, "-m", "benchmarks.speed.update_ab", *option, "--sizes", "tiny",
                            "--rounds", "2", "--calls", "1", "--json"], cwd=ROOT, capture_output=True, text=True,
                           timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     record = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert record["candidate"] == "peeled last critic step"
+    assert record["candidate"] == candidate
     (row,) = record["sizes"]
     assert row["size"] == "tiny" and row["metric_keys_equal"]
     assert row["max_abs_param_diff"] <= 1e-6 and row["max_abs_metric_diff"] <= 1e-5  # the same update

@@ -4,6 +4,7 @@
     python -m benchmarks.speed.update_ab --sizes quickstart --rounds 15 --calls 5
     python -m benchmarks.speed.update_ab --json                # last line: one JSON object
     python -m benchmarks.speed.update_ab --peeled --sizes quickstart   # the last critic step beside the actor step
+    python -m benchmarks.speed.update_ab --unroll 10 --sizes quickstart  # the critic steps' scan unrolled
 
 "old" is `rlpd_cli.agents.sac.update` as it is. "new" is `hoisted_update` below, a candidate with the same math:
 every critic step's random draws (the noise ε of ã', the target subset Z, the dropout keys) drawn for all U steps
@@ -11,7 +12,8 @@ at once, vmapped, before the `lax.scan`, instead of inside each step, where XLA:
 generator's rolled threefry loop (5 rounds) several times per critic step; `--subset-only` hoists only Z's draw
 (a shuffle: two such loops and a sort), leaving ε to be drawn inside. `--peeled` times `peeled_update` instead:
 the last critic step taken out of the scan and run in one piece with the actor and temperature step after it
-(`sac.critic_step` and `sac.actor_step` themselves, the same keys). The candidates are built from `sac`'s own
+(`sac.critic_step` and `sac.actor_step` themselves, the same keys). `--unroll K` times `unrolled_update(K)`:
+`sac.update` with its scan unrolled K steps per loop iteration (K = UTD: no loop at all). The candidates are built from `sac`'s own
 pieces (`actor_step`, `td_target`, `sample_critic_subset`, the networks). Both start from the same agent and
 batches; the script first checks that they give the same parameters and metrics over a few updates (float32
 rounding), then times them in alternating rounds (old, new, new, old, ...) so that load from other processes
@@ -166,6 +168,28 @@ def peeled_update():
     return update
 
 
+def unrolled_update(unroll: int):
+    """`sac.update` (state agents) with its critic steps' `lax.scan` unrolled `unroll` steps per iteration, so
+    that XLA sees (and may fuse across) consecutive steps: the same steps and keys."""
+    @functools.partial(jax.jit, donate_argnums=0)
+    def update(agent: sac.Agent, batch: kit.Batch) -> tuple[sac.Agent, dict[str, jax.Array]]:
+        config, nets, batch, (rng, step_keys, actor_key), alpha = _update_start(agent, batch)
+
+        def body(carry, xs):
+            critic, target = carry
+            minibatch, key = xs
+            critic, target, info = sac.critic_step(nets, config, critic, target, agent.actor.params, alpha,
+                                                   minibatch, key)
+            return (critic, target), info
+
+        (critic, target), infos = jax.lax.scan(body, (agent.critic, agent.target_critic), (batch, step_keys),
+                                               unroll=unroll)
+        return _actor_step_and_agent(nets, agent, critic, target, infos, jax.tree.map(lambda x: x[-1], batch),
+                                     actor_key, rng)
+
+    return update
+
+
 UPDATES: dict = {"old": sac.update, "new": hoisted_update(subset_only=False)}
 
 
@@ -236,11 +260,22 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--subset-only", action="store_true", help="hoist only the target subset's draw")
     parser.add_argument("--peeled", action="store_true",
                         help="candidate: the last critic step out of the scan, beside the actor and temperature step")
+    parser.add_argument("--unroll", type=int, default=0,
+                        help="candidate: the critic steps' scan unrolled this many steps per iteration (UTD: fully)")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     parser.add_argument("--xla-flags", default=None, help="XLA_FLAGS for this run (default: the learner's CPU flags)")
     args = parser.parse_args(argv)
-    UPDATES["new"] = peeled_update() if args.peeled else hoisted_update(subset_only=args.subset_only)
-    candidate = "peeled last critic step" if args.peeled else "hoisted subset draw" if args.subset_only else "hoisted draws"
+    if args.peeled + bool(args.unroll) + args.subset_only > 1:
+        parser.error("--peeled, --unroll and --subset-only are separate candidates: give one")
+    if args.unroll < 0:
+        parser.error("--unroll: give a positive number of steps")
+    if args.unroll:
+        UPDATES["new"], candidate = unrolled_update(args.unroll), f"scan unrolled {args.unroll}"
+    elif args.peeled:
+        UPDATES["new"], candidate = peeled_update(), "peeled last critic step"
+    else:
+        UPDATES["new"] = hoisted_update(subset_only=args.subset_only)
+        candidate = "hoisted subset draw" if args.subset_only else "hoisted draws"
     result = {"candidate": candidate, "cpu": cpu_name(), "cpus": os.cpu_count(), "jax": jax.__version__,
               "xla_flags": os.environ.get("XLA_FLAGS", ""), "sizes": []}
     for size in args.sizes:
