@@ -32,9 +32,8 @@ import jax
 from benchmarks.speed import (
     gpu_check,
     learner_throughput,
-    xla_env,  # noqa: F401  (sets XLA_FLAGS before JAX's backend starts: nothing above starts it)
+    xla_env,  # sets XLA_FLAGS before JAX's backend starts: nothing above starts it
 )
-from benchmarks.speed.quickstart_split import cpu_name
 
 
 def _timed(update: Any, state: Any, batch: Any, calls: int) -> tuple[Any, float]:
@@ -98,8 +97,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                         help="XLA_FLAGS for both (default: rlpd's CPU flags; '' for XLA's defaults, as the official "
                              "learner's users run it)")
     args = parser.parse_args(argv)
-    result: dict[str, Any] = {"cpu": cpu_name(), "cpus": os.cpu_count(), "jax": jax.__version__,
-                              "xla_flags": os.environ.get("XLA_FLAGS", ""), "configs": []}
+    result: dict[str, Any] = {**xla_env.machine_record(), "configs": []}
     for config in args.configs:
         row = compare(config, args.official, args.rounds, args.calls, args.tiny)
         result["configs"].append(row)

@@ -39,8 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from benchmarks.speed import xla_env  # noqa: F401  (first: sets XLA_FLAGS before JAX's backend starts)
-from benchmarks.speed.quickstart_split import cpu_name
+from benchmarks.speed import xla_env  # first: sets XLA_FLAGS before JAX's backend starts
 from rlpd_cli.agents import create_agent, encoders, kit, sac
 from rlpd_cli.agents.config import AgentConfig
 from rlpd_cli.agents.networks import sample_tanh_normal
@@ -276,8 +275,7 @@ def main(argv: list[str] | None = None) -> dict:
     else:
         UPDATES["new"] = hoisted_update(subset_only=args.subset_only)
         candidate = "hoisted subset draw" if args.subset_only else "hoisted draws"
-    result = {"candidate": candidate, "cpu": cpu_name(), "cpus": os.cpu_count(), "jax": jax.__version__,
-              "xla_flags": os.environ.get("XLA_FLAGS", ""), "sizes": []}
+    result = {"candidate": candidate, **xla_env.machine_record(), "sizes": []}
     for size in args.sizes:
         calls = args.calls or (10 if size == "quickstart" else 2)
         row = {**time_size(size, args.rounds, calls), **max_differences(size)}

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from typing import Any
 
 from rlpd_cli.agents.xla_flags import CPU_XLA_FLAGS
 
@@ -18,6 +19,15 @@ def set_xla_flags(argv: list[str]) -> str:
     flags = " ".join(CPU_XLA_FLAGS) if known.xla_flags is None else known.xla_flags
     os.environ["XLA_FLAGS"] = " ".join(x for x in (os.environ.get("XLA_FLAGS", ""), flags) if x)
     return flags
+
+
+def machine_record() -> dict[str, Any]:
+    """What every in-process speed record starts with: the CPU model, its count, jax's version, the XLA flags."""
+    import jax
+
+    from benchmarks.speed.quickstart_split import cpu_name
+    return {"cpu": cpu_name(), "cpus": os.cpu_count(), "jax": jax.__version__,
+            "xla_flags": os.environ.get("XLA_FLAGS", "")}
 
 
 set_xla_flags(sys.argv[1:])
